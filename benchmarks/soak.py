@@ -28,8 +28,9 @@ The mix of one gateway's cycle of 40 requests: 24 binary vibration windows (25,6
 oscillator of the paper's eq. (18) with the stiffness, damping and profile that the asset's state
 gives), 4 film readings, 1 roughness profile (4,000 heights), 5 indicator readings (on the gateway's
 second asset), 3 ``/stage``, 2 ``/history`` (the last two minutes) and 1 ``/spectrum``. Each asset
-degrades along a life (film thickness falls from 2.6 to 1.0 um, the roughness grows from 0.6 to 3 um,
-the asperities carry more of the load), starting at a random point of it; at the end of a life the
+degrades along a life (film thickness falls from 2.7 to 0.9 um, the roughness grows from 0.55 to 4 um,
+the asperities carry more of the load; the filter's prior dwell times are a third of a life each),
+starting at a random point of it; at the end of a life the
 gateway posts a ``part_replaced`` event and a new roughness and film reading, and the life begins again.
 ``measured_at`` is the time the gateway scheduled the request, so it increases for every asset.
 
@@ -86,6 +87,7 @@ EXTERNAL_LOAD_N = 500.0
 SPEED_M_S = 2.0
 PROFILE_POINTS = 4000
 PROFILE_SPACING_M = 1e-6
+WORN_AT = 0.75  # fraction of a life after which the asset is fully worn
 LEVELS = 16  # states along an asset's life with windows of their own
 WINDOWS_PER_LEVEL = 2
 CLIENT_TIMEOUT_S = 60.0
@@ -122,12 +124,12 @@ def life_state(progress: float) -> dict[str, float]:
     Returns the film thickness [m], the wear surface roughness (RMS) [m], and the fractions of the
     load and of the nominal area carried by asperity contact [-] that set the contact dynamics.
     """
-    p = min(max(progress, 0.0), 1.0)
+    p = min(max(progress / WORN_AT, 0.0), 1.0)  # the last part of a life is spent fully worn
     return {
-        "film_m": 2.6e-6 - 1.6e-6 * p,
-        "wsr_m": 0.6e-6 + 2.4e-6 * p**2,
-        "load_ratio": 0.02 + 0.58 * p,
-        "area_ratio": 0.01 + 0.59 * p,
+        "film_m": 2.7e-6 - 1.8e-6 * p**2,
+        "wsr_m": 0.55e-6 + 3.45e-6 * p**3,
+        "load_ratio": 0.02 + 0.78 * p**2,
+        "area_ratio": 0.01 + 0.79 * p**2,
     }
 
 
@@ -633,7 +635,9 @@ def create_gateways(
             seed=int(rng.integers(2**31)),
         )
         for asset in (spec.sensor_asset, spec.indicator_asset):
-            body = {"asset_id": asset, "name": f"soak {asset}"}
+            # The filter's prior dwell times scaled to the compressed life (a real one lasts months).
+            dwell = [life_s / 3.0, life_s / 3.0]
+            body = {"asset_id": asset, "name": f"soak {asset}", "mean_dwell_s": dwell}
             status, answer = server.request("POST", "/v1/assets", json.dumps(body).encode())
             if status != 201:
                 raise RuntimeError(f"creating {asset}: {status} {answer[:300]!r}")
