@@ -493,7 +493,8 @@ class PhaseResult:
     records: np.ndarray[Any, Any]  # columns: gateway, kind, status, scheduled, sent, done (s after start)
     start: float  # monotonic
     reports: list[dict[str, Any]]
-    rss: list[tuple[float, float, float]]  # (s after start, RSS MiB, PSS MiB)
+    # Samples (s after start, RSS MiB, PSS MiB, server CPU s, machine busy CPU s), every few seconds.
+    rss: list[tuple[float, float, float, float, float]]
     cpu: dict[str, float]  # cores used by the server, the clients and the rest of the machine
 
 
@@ -530,7 +531,7 @@ def run_phase(
     duration = plans[0].duration_s
     rows: list[tuple[Any, ...]] = []
     reports: list[dict[str, Any]] = []
-    rss: list[tuple[float, float, float]] = []
+    rss: list[tuple[float, float, float, float, float]] = []
     next_rss = start
     printed_minutes = 0
     bar = tqdm(
@@ -540,7 +541,7 @@ def run_phase(
         now = time.monotonic()
         if now >= next_rss:
             mem_rss, mem_pss, _ = tree_memory_mib(server.process.pid)
-            rss.append((now - start, mem_rss, mem_pss))
+            rss.append((now - start, mem_rss, mem_pss, tree_cpu_s(server.process.pid), machine_busy_s()))
             next_rss += rss_every_s
         try:
             kind, payload = out.get(timeout=0.25)
@@ -565,7 +566,8 @@ def run_phase(
         while minute_lines and (time.monotonic() - start) >= 60.0 * (printed_minutes + 1) + 5.0:
             lo, hi = start + 60.0 * printed_minutes, start + 60.0 * (printed_minutes + 1)
             minute = np.array([r for r in rows if lo <= r[3] < hi], dtype=float).reshape(-1, 6)
-            tqdm.write(minute_line(printed_minutes + 1, minute, start, rss))
+            answered = sum(1 for r in rows if lo <= r[5] < hi)
+            tqdm.write(minute_line(printed_minutes + 1, minute, answered, rss))
             printed_minutes += 1
     elapsed = time.monotonic() - start
     cpu_server = tree_cpu_s(server.process.pid) - cpu_server
@@ -602,16 +604,20 @@ def status_classes(status: np.ndarray[Any, Any]) -> dict[str, int]:
     }
 
 
-def minute_line(minute: int, records: np.ndarray[Any, Any], start: float, rss: list[Any]) -> str:
+def minute_line(minute: int, records: np.ndarray[Any, Any], answered: int, rss: list[Any]) -> str:
+    """The line of one minute: the requests scheduled in it, and the server's CPU per answer in it."""
     latency = records[:, 5] - records[:, 3]
     p50, p99 = percentiles_ms(latency)
     classes = status_classes(records[:, 2])
-    memory = [m for t, m, _ in rss if t <= 60.0 * minute]
+    memory = [sample[1] for sample in rss if sample[0] <= 60.0 * minute]
+    cpu = server_cpu(rss, 60.0 * (minute - 1), 60.0 * minute)
+    per_answer = cpu[0] * 60e3 / answered if answered else math.nan
     return (
         f"minute {minute:3d}: {len(records):6d} requests ({len(records) / 60.0:5.1f}/s), "
         f"2xx {classes['2xx']}, 4xx {classes['4xx']}, 5xx {classes['5xx']}, no answer "
         f"{classes['no_answer']}; latency p50 {p50:6.1f} ms, p99 {p99:7.1f} ms; "
-        f"RSS {memory[-1] if memory else math.nan:6.1f} MiB"
+        f"RSS {memory[-1] if memory else math.nan:6.1f} MiB; server {cpu[0]:.2f} cores "
+        f"({per_answer:.1f} ms CPU per answer), rest of the machine {cpu[1]:.2f}"
     )
 
 
@@ -661,8 +667,19 @@ def split(items: list[Any], parts: int) -> list[list[Any]]:
 # --- the report ------------------------------------------------------------------------------------
 
 
-def rss_slope_mib_per_10min(rss: list[tuple[float, float, float]], since_s: float = 0.0) -> float:
-    points = np.array([(t, m) for t, m, _ in rss if t >= since_s])
+def server_cpu(samples: list[tuple[float, ...]], lo: float, hi: float) -> tuple[float, float]:
+    """(server cores, cores of everything else) between two times, from the samples nearest them."""
+    inside = [sample for sample in samples if lo - 1e-9 <= sample[0] <= hi + 1e-9]
+    if len(inside) < 2:
+        return math.nan, math.nan
+    first, last = inside[0], inside[-1]
+    span = last[0] - first[0]
+    server = (last[3] - first[3]) / span
+    return server, (last[4] - first[4]) / span - server
+
+
+def rss_slope_mib_per_10min(samples: list[tuple[float, ...]], since_s: float = 0.0) -> float:
+    points = np.array([(sample[0], sample[1]) for sample in samples if sample[0] >= since_s])
     if len(points) < 3:
         return math.nan
     slope = np.polyfit(points[:, 0], points[:, 1], 1)[0]
@@ -687,6 +704,16 @@ def summarise(phase: PhaseResult, duration_s: float) -> dict[str, Any]:
                 "p50_ms": m50,
                 "p99_ms": m99,
                 "max_ms": float(latency[sel].max() * 1e3) if sel.any() else math.nan,
+            }
+        )
+        cores, rest = server_cpu(phase.rss, 60.0 * m, 60.0 * (m + 1))
+        answered = (records[:, 5] >= 60.0 * m) & (records[:, 5] < 60.0 * (m + 1))
+        minutes[-1].update(
+            {
+                "server_cores": cores,
+                "other_cores": rest,
+                "answered": int(answered.sum()),
+                "server_cpu_ms_per_answer": cores * 60e3 / max(int(answered.sum()), 1),
             }
         )
     by_kind = {}
@@ -718,7 +745,7 @@ def summarise(phase: PhaseResult, duration_s: float) -> dict[str, Any]:
         "by_kind": by_kind,
         "rss_start_mib": rss[0][1] if rss else math.nan,
         "rss_end_mib": rss[-1][1] if rss else math.nan,
-        "rss_max_mib": max(m for _, m, _ in rss) if rss else math.nan,
+        "rss_max_mib": max(sample[1] for sample in rss) if rss else math.nan,
         "pss_start_mib": rss[0][2] if rss else math.nan,
         "pss_end_mib": rss[-1][2] if rss else math.nan,
         "rss_slope_mib_per_10min": rss_slope_mib_per_10min(rss),
@@ -761,9 +788,9 @@ def plot(path: Path, phase: PhaseResult, title: str, bin_s: float = 10.0) -> Non
         axes[1].plot(bad[:, 3] / 60.0, np.zeros(len(bad)), "rx", label="5xx / no answer")
         axes[1].legend()
     axes[1].set_ylabel("answers/s")
-    minutes = [t / 60.0 for t, _, _ in phase.rss]
-    axes[2].plot(minutes, [m for _, m, _ in phase.rss], label="RSS (sum)")
-    axes[2].plot(minutes, [p for _, _, p in phase.rss], label="PSS (sum)")
+    minutes = [sample[0] / 60.0 for sample in phase.rss]
+    axes[2].plot(minutes, [sample[1] for sample in phase.rss], label="RSS (sum)")
+    axes[2].plot(minutes, [sample[2] for sample in phase.rss], label="PSS (sum)")
     axes[2].set_ylabel("server memory [MiB]")
     axes[2].set_xlabel("time since the soak started [min]")
     axes[2].legend()
@@ -986,7 +1013,9 @@ def main() -> int:
         f"{summary['latency_p99_ms']:.1f} ms, max {summary['latency_max_ms']:.0f} ms; service time p50 "
         f"{summary['service_p50_ms']:.1f} ms, p99 {summary['service_p99_ms']:.1f} ms\n"
         f"  first minute p50 {first['p50_ms']:.1f} / p99 {first['p99_ms']:.1f} ms, last minute p50 "
-        f"{last['p50_ms']:.1f} / p99 {last['p99_ms']:.1f} ms (ratio {last['p99_ms'] / first['p99_ms']:.2f})\n"
+        f"{last['p50_ms']:.1f} / p99 {last['p99_ms']:.1f} ms (ratio {last['p99_ms'] / first['p99_ms']:.2f}); "
+        f"server CPU per answer {first['server_cpu_ms_per_answer']:.1f} -> "
+        f"{last['server_cpu_ms_per_answer']:.1f} ms\n"
         f"  server RSS start {summary['rss_start_mib']:.1f} MiB, end {summary['rss_end_mib']:.1f} MiB, "
         f"max {summary['rss_max_mib']:.1f} MiB; slope {summary['rss_slope_mib_per_10min']:+.2f} MiB/10 min "
         f"(second half {summary['rss_slope_second_half_mib_per_10min']:+.2f}); PSS "
