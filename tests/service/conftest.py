@@ -7,13 +7,15 @@ so a test can prove that a rejected request changed nothing stored.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
 import urllib.request
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
@@ -26,8 +28,9 @@ from fastapi.testclient import TestClient
 from httpx import Response
 from scipy.signal import iirpeak, lfilter
 
+from service.app import create_app
 from service.db.engine import create_engine
-from service.db.tables import Base
+from service.db.tables import Assessment, Asset, AssetState, Base, Reading
 from service.settings import Settings
 
 BASE_TIME = datetime(2025, 6, 1, tzinfo=UTC)
@@ -167,7 +170,7 @@ def profile(rng: np.random.Generator) -> Callable[[float], list[float]]:
 
 @dataclass
 class Server:
-    """A running 'lubmon serve' process."""
+    """A running 'lubmon serve' process, leading a process group of its own (uvicorn and its workers)."""
 
     process: subprocess.Popen[str]
     base: str
@@ -180,9 +183,32 @@ class Server:
             try:
                 self.process.wait(timeout=30)
             except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+                self.kill()
+        self._kill_group()  # workers a killed supervisor left behind
         return self.log.read_text()
+
+    def kill(self) -> None:
+        """SIGKILL the whole process group at once, as a crash or the kernel's OOM killer would."""
+        self._kill_group()
+        self.process.wait()
+
+    def _kill_group(self) -> None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.process.pid, signal.SIGKILL)
+
+    def wait_ready(self, timeout_s: float = 60.0) -> None:
+        """Wait until ``/readyz`` answers 200 (the database is reachable and migrated)."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                with urllib.request.urlopen(self.base + "/readyz", timeout=5) as response:
+                    if response.status == 200:
+                        return
+            except OSError:
+                pass
+            if self.process.poll() is not None or time.monotonic() > deadline:
+                raise AssertionError(f"lubmon serve is not ready:\n{self.log.read_text()[-4000:]}")
+            time.sleep(0.05)
 
 
 def _wait_until_serving(server: Server, timeout_s: float = 60.0) -> None:
@@ -202,7 +228,11 @@ def _wait_until_serving(server: Server, timeout_s: float = 60.0) -> None:
 
 @pytest.fixture
 def start_server(tmp_path: Path) -> Iterator[Callable[..., Server]]:
-    """Factory ``start_server(database_url, port, workers=1, env={})`` of real servers, stopped at the end."""
+    """Factory ``start_server(database_url, port, workers=1, env={})`` of real servers, stopped at the end.
+
+    Each server leads a process group of its own, so :meth:`Server.kill` reaches its workers too. A server
+    started again on the same port appends to the same log.
+    """
     servers: list[Server] = []
 
     def start(database_url: str, port: int, *, workers: int = 1, env: dict[str, str] | None = None) -> Server:
@@ -214,7 +244,7 @@ def start_server(tmp_path: Path) -> Iterator[Callable[..., Server]]:
             LUBMON_LOG_LEVEL="warning",
         )
         environment.update(env or {})
-        with log.open("w") as out:
+        with log.open("a") as out:
             process = subprocess.Popen(
                 [
                     sys.executable,
@@ -231,6 +261,7 @@ def start_server(tmp_path: Path) -> Iterator[Callable[..., Server]]:
                 stdout=out,
                 stderr=subprocess.STDOUT,
                 text=True,
+                start_new_session=True,
             )
         server = Server(process=process, base=f"http://127.0.0.1:{port}", log=log)
         servers.append(server)
@@ -240,3 +271,177 @@ def start_server(tmp_path: Path) -> Iterator[Callable[..., Server]]:
     yield start
     for server in servers:
         server.stop()
+
+
+# --- reliability: the stored timelines are consistent, and equal to a clean replay -----------------
+
+
+def audit_timelines(url: str) -> dict[str, dict[str, int]]:
+    """Assert that a database's timelines are consistent; the counts of each asset.
+
+    Checked on any engine, with queries rather than trusting the constraints: no two rows share a
+    unique key (so no reading is stored twice under one (asset, reading_id)), every foreign key points
+    at a row, every asset has its state row, and each asset's assessments are numbered 1..N without
+    gaps in timeline order, with N the state's ``last_sequence`` and exactly one assessment per
+    observation reading (vibration or indicators). On SQLite also ``PRAGMA integrity_check`` and
+    ``PRAGMA foreign_key_check``.
+    """
+    engine = create_engine(url)
+    try:
+        with engine.connect() as connection:
+            if engine.dialect.name == "sqlite":
+                assert connection.exec_driver_sql("PRAGMA integrity_check").scalars().all() == ["ok"]
+                assert connection.exec_driver_sql("PRAGMA foreign_key_check").all() == []
+            for table in Base.metadata.sorted_tables:
+                unique_keys = [
+                    list(c.columns) for c in table.constraints if isinstance(c, sa.UniqueConstraint)
+                ]
+                unique_keys += [list(index.columns) for index in table.indexes if index.unique]
+                for key in unique_keys:
+                    repeated = connection.execute(
+                        sa.select(*key, sa.func.count()).group_by(*key).having(sa.func.count() > 1)
+                    ).all()
+                    assert repeated == [], f"{table.name}: {[c.name for c in key]} repeated"
+                for foreign_key in table.foreign_keys:
+                    child, parent = foreign_key.parent, foreign_key.column
+                    orphans = connection.execute(
+                        sa.select(sa.func.count())
+                        .select_from(table)
+                        .where(child.is_not(None), ~sa.exists().where(parent == child))
+                    ).scalar_one()
+                    assert orphans == 0, f"{table.name}.{child.name}: {orphans} rows point at nothing"
+            assets = connection.execute(sa.select(Asset.asset_id).order_by(Asset.asset_id)).scalars().all()
+            states = dict(connection.execute(sa.select(AssetState.asset_id, AssetState.last_sequence)).all())
+            assert sorted(states) == list(assets)
+            counts = {}
+            for asset_id in assets:
+                sequences = (
+                    connection.execute(
+                        sa.select(Assessment.sequence)
+                        .where(Assessment.asset_id == asset_id)
+                        .order_by(Assessment.measured_at, Assessment.order_key)
+                    )
+                    .scalars()
+                    .all()
+                )
+                assert sequences == list(range(1, len(sequences) + 1)), f"{asset_id}: {sequences}"
+                assert states[asset_id] == len(sequences)
+                observations = set(
+                    connection.execute(
+                        sa.select(Reading.id).where(
+                            Reading.asset_id == asset_id, Reading.kind.in_(("vibration", "indicators"))
+                        )
+                    ).scalars()
+                )
+                assessed = connection.execute(
+                    sa.select(Assessment.reading_pk).where(Assessment.asset_id == asset_id)
+                ).scalars()
+                assert sorted(assessed) == sorted(observations), (
+                    f"{asset_id}: an observation without its assessment"
+                )
+                readings = connection.execute(
+                    sa.select(sa.func.count()).where(Reading.asset_id == asset_id)
+                ).scalar_one()
+                counts[asset_id] = {"readings": readings, "assessments": len(sequences)}
+            return counts
+    finally:
+        engine.dispose()
+
+
+@pytest.fixture
+def audit_database() -> Callable[[str], dict[str, dict[str, int]]]:
+    """:func:`audit_timelines`: assert a database is consistent, return each asset's counts."""
+    return audit_timelines
+
+
+def stored_answers_of(url: str) -> dict[tuple[str, str], dict[str, Any]]:
+    """Every stored reading's first answer (the body a repeat gets), by (asset_id, reading_id)."""
+    engine = create_engine(url)
+    try:
+        with engine.connect() as connection:
+            rows = connection.execute(sa.select(Reading.asset_id, Reading.reading_id, Reading.response))
+            return {(row.asset_id, row.reading_id): dict(row.response) for row in rows}
+    finally:
+        engine.dispose()
+
+
+@pytest.fixture
+def stored_answers() -> Callable[[str], dict[tuple[str, str], dict[str, Any]]]:
+    """:func:`stored_answers_of`: every stored reading's first answer, by (asset_id, reading_id)."""
+    return stored_answers_of
+
+
+def _without_arrival(value: Any) -> Any:
+    """``value`` without its ``received_at`` fields, the only ones a replay changes."""
+    if isinstance(value, dict):
+        return {k: _without_arrival(v) for k, v in value.items() if k != "received_at"}
+    if isinstance(value, list):
+        return [_without_arrival(v) for v in value]
+    return value
+
+
+def timeline_snapshot(url: str, asset_ids: Iterable[str], data_dir: Path) -> dict[str, dict[str, Any]]:
+    """What lubmon says and keeps about each asset: the whole history, the stage, the spectrum (through an
+    app on the database) and the classifier's state row, without arrival times."""
+    snapshot: dict[str, dict[str, Any]] = {}
+    engine = create_engine(url)
+    try:
+        with TestClient(create_app(Settings(database_url=url, data_dir=data_dir))) as client:
+            api = Api(client=client, headers={})
+            for asset_id in asset_ids:
+                spectrum = api.get(f"/v1/assets/{asset_id}/spectrum")
+                with engine.connect() as connection:
+                    state = connection.execute(
+                        sa.select(
+                            AssetState.state,
+                            AssetState.last_sequence,
+                            AssetState.head_measured_at,
+                            AssetState.head_order_key,
+                            AssetState.current_stage,
+                        ).where(AssetState.asset_id == asset_id)
+                    ).one()
+                snapshot[asset_id] = {
+                    "history": _without_arrival(api.all_history(asset_id)),
+                    "stage": _without_arrival(api.get(f"/v1/assets/{asset_id}/stage").json()),
+                    "spectrum": (spectrum.status_code, spectrum.json()),
+                    "state": tuple(state),
+                }
+    finally:
+        engine.dispose()
+    return snapshot
+
+
+Post = tuple[str, bytes, str]
+"""An ingest request as a client sends it: path (with any query), body, Content-Type."""
+
+
+@pytest.fixture
+def snapshot_database(tmp_path: Path) -> Callable[[str, Iterable[str]], dict[str, dict[str, Any]]]:
+    """:func:`timeline_snapshot` of a database, by URL and asset ids."""
+    return lambda url, asset_ids: timeline_snapshot(url, asset_ids, tmp_path / "snapshot-data")
+
+
+@pytest.fixture
+def replay_in_order(
+    _migrated_sqlite_template: Path, tmp_path: Path
+) -> Callable[[dict[str, dict[str, Any]], Sequence[Post]], dict[str, dict[str, Any]]]:
+    """Factory ``replay_in_order(assets, posts)``: a clean replay on a fresh database.
+
+    Creates ``assets`` (asset id -> creation body) on a new SQLite database, sends ``posts`` in the
+    order given (each must be stored, 201) through a TestClient, and returns :func:`timeline_snapshot`.
+    """
+
+    def replay(assets: dict[str, dict[str, Any]], posts: Sequence[Post]) -> dict[str, dict[str, Any]]:
+        path = tmp_path / "replay" / "lubmon.db"
+        path.parent.mkdir(exist_ok=False)
+        shutil.copyfile(_migrated_sqlite_template, path)
+        url = f"sqlite:///{path}"
+        with TestClient(create_app(Settings(database_url=url, data_dir=path.parent))) as client:
+            for body in assets.values():
+                assert client.post("/v1/assets", json=body).status_code == 201
+            for target, body, content_type in posts:
+                response = client.post(target, content=body, headers={"content-type": content_type})
+                assert response.status_code == 201, response.text
+        return timeline_snapshot(url, assets, path.parent)
+
+    return replay

@@ -1,0 +1,232 @@
+"""Crash safety: SIGKILL the real server again and again while clients ingest; nothing acknowledged is lost.
+
+Two client threads, one asset each, post a sequence of readings to a real ``lubmon serve`` process
+(SQLite file, and PostgreSQL): film thicknesses, roughness profiles, binary float32 vibration windows and
+indicator readings, every one with a ``reading_id``, some of them a little late (so recomputation is
+among the work a kill interrupts). A client retries each reading on a connection error or a 5xx until it
+gets a 2xx, as a plant gateway does. Meanwhile the test kills the server's whole process group with
+SIGKILL after a random delay (seeded), starts it again on the same port and waits for ``/readyz``,
+``KILLS`` times. The kills land anywhere: between requests, while a request's features are computed,
+inside the group-commit transaction, between the commit and the answer (the retry is then answered 200
+with the stored original).
+
+Afterwards, on the database the crashes left:
+
+* every reading that got a 2xx is stored exactly once, and nothing else is (no reading the client never
+  sent); every acknowledgement is the answer stored with its reading;
+* the database is consistent (``audit_database``: SQLite's ``integrity_check`` and ``foreign_key_check``;
+  on both engines no repeated unique key, no dangling foreign key, a gap-free 1..N sequence per asset
+  with one assessment per observation);
+* the history, the stage, the spectrum and the classifier's state row equal those of a clean replay of
+  the stored readings, posted in time order to a fresh database. The comparison is exact: both runs do the
+  same floating-point operations in the same order on the same inputs, and stored floats (SQLite REAL,
+  PostgreSQL double precision, JSON through orjson) round-trip exactly.
+
+Bounded: ``KILLS`` restarts of about 2.5 s each (the server's start-up) plus a few seconds of ingest and
+the replay; about 60-90 s per engine on a quiet two-core machine. The timeout is a safety net.
+"""
+
+from __future__ import annotations
+
+import http.client
+import json
+import random
+import threading
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pytest
+
+from models.surfaces import gaussian_profile
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(400)]
+
+KILLS = 20
+SEED = 20261213
+ASSETS = ("crash-a", "crash-b")
+READING_INTERVAL_S = 60
+PROFILE_POINTS = 1000
+WINDOW_SAMPLES = 16_384  # the least the default vibration settings take at 25.6 kHz
+SAMPLE_RATE_HZ = 25_600.0
+START_S = 1_748_736_000  # 2025-06-01T00:00:00Z
+AFTER_LAST_KILL = 10  # readings each client posts after the last restart, so the final server is exercised
+
+
+def measured_at(k: int) -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(START_S + READING_INTERVAL_S * k))
+
+
+def reading(asset_id: str, k: int) -> tuple[str, bytes, str]:
+    """Reading ``k`` of an asset as (path, body, Content-Type); the same for the same arguments.
+
+    Every tenth is a film thickness, every 25th a roughness profile, every tenth (offset 5) a binary
+    window; the rest are indicator readings drifting through the calibration's ranges.
+    """
+    rng = np.random.default_rng([SEED, k, ASSETS.index(asset_id)])
+    base = f"/v1/assets/{asset_id}"
+    reading_id = f"{asset_id}-{k:05d}"
+    x = (k % 300) / 300.0
+    if k % 10 == 0:
+        body: dict[str, Any] = {"thickness_m": 1.4e-6 - 8e-7 * x + 1e-8 * rng.standard_normal()}
+        return _json(f"{base}/film", reading_id, k, body)
+    if k % 25 == 1:
+        heights = gaussian_profile(PROFILE_POINTS, 1e-6, 5e-7 + 3e-6 * x, 2e-5, rng)
+        return _json(f"{base}/roughness", reading_id, k, {"spacing_m": 1e-6, "heights_m": heights.tolist()})
+    if k % 10 == 5:
+        t = np.arange(WINDOW_SAMPLES) / SAMPLE_RATE_HZ
+        samples = np.sin(2 * np.pi * (3000.0 + 300.0 * x) * t) + 0.3 * rng.standard_normal(WINDOW_SAMPLES)
+        query = f"sample_rate_hz={SAMPLE_RATE_HZ:g}&dtype=float32&measured_at={measured_at(k)}"
+        path = f"{base}/vibration?{query}&reading_id={reading_id}"
+        return path, samples.astype("<f4").tobytes(), "application/octet-stream"
+    body = {
+        "oft_m": 1.4e-6 - 8e-7 * x,
+        "wsr_m": 5e-7 + 3.5e-6 * x,
+        "crf_hz": 3040.0 + 260.0 * x + rng.standard_normal(),
+        "crfa": 1e-4 + 0.4 * x**2,
+    }
+    return _json(f"{base}/indicators", reading_id, k, body)
+
+
+def _json(path: str, reading_id: str, k: int, body: dict[str, Any]) -> tuple[str, bytes, str]:
+    full = {"reading_id": reading_id, "measured_at": measured_at(k), **body}
+    return path, json.dumps(full).encode(), "application/json"
+
+
+def posting_order() -> list[int]:
+    """0, 1, 2, ... with every eighth pair swapped: reading 8j+3 arrives after 8j+4, one step late."""
+    order = []
+    for block in range(10_000):
+        ks = [8 * block + i for i in range(8)]
+        ks[3], ks[4] = ks[4], ks[3]
+        order += ks
+    return order
+
+
+@dataclass
+class Client:
+    """A gateway posting one asset's readings in order, each until it is acknowledged."""
+
+    base: str
+    asset_id: str
+    acknowledged: dict[str, tuple[int, dict[str, Any]]] = field(default_factory=dict)
+    sent: set[str] = field(default_factory=set)
+    connection_errors: int = 0
+    server_errors: dict[int, int] = field(default_factory=dict)
+    failure: str | None = None
+    stop_after: int | None = None  # how many readings in all, once the kills are over
+
+    def run(self, stop: threading.Event) -> None:
+        try:
+            for k in posting_order():
+                if stop.is_set() and self.stop_after is None:
+                    self.stop_after = len(self.acknowledged) + AFTER_LAST_KILL
+                if self.stop_after is not None and len(self.acknowledged) >= self.stop_after:
+                    return
+                self.acknowledged[f"{self.asset_id}-{k:05d}"] = self.post_until_acknowledged(k)
+        except BaseException as exc:
+            self.failure = f"{type(exc).__name__}: {exc}"
+
+    def post_until_acknowledged(self, k: int) -> tuple[int, dict[str, Any]]:
+        path, body, content_type = reading(self.asset_id, k)
+        self.sent.add(f"{self.asset_id}-{k:05d}")
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            request = urllib.request.Request(
+                self.base + path, data=body, method="POST", headers={"content-type": content_type}
+            )
+            try:
+                with urllib.request.urlopen(request, timeout=30) as response:
+                    return response.status, json.loads(response.read())
+            except urllib.error.HTTPError as error:
+                answer = error.read()
+                if error.code < 500:
+                    raise AssertionError(f"{path}: {error.code} {answer!r}") from None
+                self.server_errors[error.code] = self.server_errors.get(error.code, 0) + 1
+            except (OSError, http.client.HTTPException):
+                self.connection_errors += 1  # the server died under the request, or is starting
+            time.sleep(0.05)
+        raise AssertionError(f"{path} was not acknowledged within 120 s")
+
+
+def test_sigkill_at_random_points_loses_no_acknowledged_reading(
+    migrated_database_url: str,
+    start_server: Callable[..., Any],
+    free_port: int,
+    audit_database: Callable[[str], dict[str, dict[str, int]]],
+    stored_answers: Callable[[str], dict[tuple[str, str], dict[str, Any]]],
+    snapshot_database: Callable[..., dict[str, dict[str, Any]]],
+    replay_in_order: Callable[..., dict[str, dict[str, Any]]],
+) -> None:
+    started = time.monotonic()
+    server = start_server(migrated_database_url, free_port)
+    server.wait_ready()
+    assets = {asset_id: {"asset_id": asset_id, "name": asset_id} for asset_id in ASSETS}
+    for body in assets.values():
+        request = urllib.request.Request(
+            server.base + "/v1/assets",
+            data=json.dumps(body).encode(),
+            method="POST",
+            headers={"content-type": "application/json"},
+        )
+        with urllib.request.urlopen(request, timeout=30) as response:
+            assert response.status == 201
+
+    clients = [Client(server.base, asset_id) for asset_id in ASSETS]
+    kills_over = threading.Event()
+    threads = [threading.Thread(target=client.run, args=(kills_over,)) for client in clients]
+    for thread in threads:
+        thread.start()
+    delays = random.Random(SEED)
+    pids = {server.process.pid}
+    try:
+        for _ in range(KILLS):
+            if any(client.failure for client in clients):
+                break
+            # Uniform over about 20-80 requests' time, so the kills fall at any point of a request.
+            time.sleep(delays.uniform(0.05, 0.6))
+            server.kill()
+            server = start_server(migrated_database_url, free_port)
+            server.wait_ready()
+            pids.add(server.process.pid)
+    finally:
+        kills_over.set()
+        for thread in threads:
+            thread.join(timeout=180)
+    assert [client.failure for client in clients] == [None, None]
+    assert len(pids) == KILLS + 1  # every kill was followed by a new process
+    server.stop()
+    killed_s = time.monotonic() - started
+
+    stored = audit_database(migrated_database_url)
+    answers = stored_answers(migrated_database_url)
+    acknowledged = {(c.asset_id, rid): ack for c in clients for rid, ack in c.acknowledged.items()}
+    sent = {(c.asset_id, rid) for c in clients for rid in c.sent}
+    lost = set(acknowledged) - set(answers)
+    unsent = set(answers) - sent
+    assert lost == set()
+    assert unsent == set()
+    # Every request the clients sent was retried to a 2xx, so what is stored is exactly what was sent.
+    assert set(answers) == set(acknowledged) == sent
+    assert sum(counts["readings"] for counts in stored.values()) == len(acknowledged)
+    for key, (_, body) in acknowledged.items():
+        assert body == answers[key], key  # the client was told what was stored, repeats included
+
+    order = sorted(acknowledged, key=lambda key: (key[0], key[1]))  # ids are zero-padded: time order
+    posts = [reading(asset_id, int(rid.rsplit("-", 1)[1])) for asset_id, rid in order]
+    assert snapshot_database(migrated_database_url, ASSETS) == replay_in_order(assets, posts)
+
+    repeats = sum(status == 200 for status, _ in acknowledged.values())
+    print(
+        f"\n{migrated_database_url.split(':', 1)[0]}: {KILLS} kills, {len(acknowledged)} readings "
+        f"acknowledged ({repeats} as repeats: killed after the commit, before the answer), "
+        f"{sum(c['assessments'] for c in stored.values())} assessments, lost 0, duplicates 0, "
+        f"{sum(c.connection_errors for c in clients)} connection errors, "
+        f"5xx {sum(sum(c.server_errors.values()) for c in clients)}, "
+        f"{killed_s:.0f} s of ingest and kills, {time.monotonic() - started:.0f} s in all"
+    )
+    assert all(not client.server_errors for client in clients), [c.server_errors for c in clients]
