@@ -315,6 +315,12 @@ def free_port() -> int:
 
 
 @pytest.fixture
+def free_port_factory() -> Callable[[], int]:
+    """Factory of TCP ports on 127.0.0.1 that were free a moment ago, for a test that needs several."""
+    return _free_port
+
+
+@pytest.fixture
 def tcp_proxy() -> Iterator[Callable[[str, int], TcpProxy]]:
     """Factory ``tcp_proxy(host, port)`` of :class:`TcpProxy` forwarders, all cut at the end of the test."""
     proxies: list[TcpProxy] = []

@@ -403,7 +403,7 @@ def timeline_snapshot(url: str, asset_ids: Iterable[str], data_dir: Path) -> dic
                 snapshot[asset_id] = {
                     "history": _without_arrival(api.all_history(asset_id)),
                     "stage": _without_arrival(api.get(f"/v1/assets/{asset_id}/stage").json()),
-                    "spectrum": (spectrum.status_code, spectrum.json()),
+                    "spectrum": spectrum.json() if spectrum.status_code == 200 else spectrum.status_code,
                     "state": tuple(state),
                 }
     finally:
@@ -445,3 +445,25 @@ def replay_in_order(
         return timeline_snapshot(url, assets, path.parent)
 
     return replay
+
+
+def differences(left: Any, right: Any, path: str = "") -> list[str]:
+    """Where two JSON-like values differ, as ``path: left != right`` lines (empty if equal)."""
+    if isinstance(left, dict) and isinstance(right, dict):
+        found = [f"{path}.{k}: only on one side" for k in sorted(set(left) ^ set(right), key=str)]
+        for key in sorted(set(left) & set(right), key=str):
+            found += differences(left[key], right[key], f"{path}.{key}")
+        return found
+    if isinstance(left, list | tuple) and isinstance(right, list | tuple) and len(left) == len(right):
+        return [
+            d
+            for i, (a, b) in enumerate(zip(left, right, strict=True))
+            for d in differences(a, b, f"{path}[{i}]")
+        ]
+    return [] if left == right else [f"{path}: {left!r} != {right!r}"]
+
+
+@pytest.fixture
+def json_differences() -> Callable[[Any, Any], list[str]]:
+    """:func:`differences`, for an assertion message that says where two snapshots differ."""
+    return differences

@@ -1,6 +1,24 @@
 """Acceptance 3: the same reading posted 10 times at once is stored once and advances the state once, on a
 real server with two worker processes sharing the database (SQLite and PostgreSQL). Distinct readings
-posted concurrently, out of order, end with a gap-free sequence equal to the sorted history."""
+posted concurrently, out of order, end with a gap-free sequence equal to the sorted history, through
+the two workers of one server and through two separate servers on one database.
+
+How the readings of one asset are serialised across threads, workers and servers: a request computes
+its features outside any transaction, then hands its write to its process's group committer
+(:mod:`service.db.group_commit`), which runs it in a savepoint of a shared transaction. There the
+write first locks the asset's state row (:func:`service.db.timelines.lock_timeline`):
+
+* PostgreSQL: ``SELECT ... FROM asset_states JOIN assets ... FOR UPDATE OF asset_states``. A write of
+  the same asset from another process waits for that row until the first transaction commits, then
+  reads the new head and sequence. A group applies its writes in asset-id order, so two processes'
+  groups take their row locks in the same order and cannot deadlock.
+* SQLite: every write transaction starts with ``BEGIN IMMEDIATE``, which takes the database's single
+  write lock; writers of all processes queue for it under the busy timeout, so all writes, of any
+  asset, are serialised.
+
+Under the lock the write checks the lateness limits again and inserts; the unique constraint on
+(asset_id, reading_id) is the final word on a repeat that raced past the first, unlocked check.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +27,9 @@ import random
 import threading
 import urllib.error
 import urllib.request
+from collections import Counter
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -142,3 +162,87 @@ def test_concurrent_out_of_order_writers_leave_a_gap_free_sorted_history(
     finally:
         engine.dispose()
     assert [row[0] for row in rows] == list(range(1, 41))  # numbered without gaps in measured_at order
+
+
+@pytest.mark.parametrize("n_assets", [1, 4], ids=["one-asset", "four-assets"])
+def test_eight_writers_through_two_servers_on_one_database_serialise_each_asset(
+    n_assets: int,
+    migrated_database_url: str,
+    start_server: Callable[..., Any],
+    free_port_factory: Callable[[], int],
+    audit_database: Callable[[str], dict[str, dict[str, int]]],
+    snapshot_database: Callable[..., dict[str, dict[str, Any]]],
+    replay_in_order: Callable[..., dict[str, dict[str, Any]]],
+    json_differences: Callable[[Any, Any], list[str]],
+) -> None:
+    """Two ``lubmon serve`` processes on one database, 8 writers split between them, readings shuffled.
+
+    Each writer posts its share of the readings of every asset, so each asset is written by several
+    writers through both servers at once, out of time order (late readings recompute across servers).
+    No request may fail; each asset must end with one assessment per reading, numbered 1..N without
+    gap or repeat, and a history, stage and classifier state equal to a sorted replay.
+    """
+    with ThreadPoolExecutor(2) as pool:  # the two start in parallel: start-up is most of the wait
+        servers = list(
+            pool.map(
+                lambda port: start_server(migrated_database_url, port),
+                [free_port_factory(), free_port_factory()],
+            )
+        )
+    for server in servers:
+        server.wait_ready()
+    assert servers[0].process.pid != servers[1].process.pid
+    assets = {f"p{i}": {"asset_id": f"p{i}", "name": f"p{i}"} for i in range(n_assets)}
+    for body in assets.values():
+        assert post(servers[0].base + "/v1/assets", json.dumps(body).encode(), "application/json")[0] == 201
+    per_asset = 40 if n_assets == 1 else 20
+    readings = [
+        (
+            asset_id,
+            {
+                "reading_id": f"{asset_id}-r{k:03d}",
+                "measured_at": f"2025-06-01T{k // 60:02d}:{k % 60:02d}:00Z",
+                "oft_m": 1.4e-6 - 2e-8 * k,
+                "wsr_m": 5e-7 + 8e-8 * k,
+                "crf_hz": 3040.0 + 6.0 * k + i,
+                "crfa": 1e-4 + 2e-4 * k * k,
+            },
+        )
+        for i, asset_id in enumerate(assets)
+        for k in range(per_asset)
+    ]
+    order = readings[:]
+    random.Random(8).shuffle(order)
+    shares = [order[i::8] for i in range(8)]
+
+    def writer(i: int) -> list[tuple[int, int]]:
+        base = servers[i % 2].base  # writers 0, 2, 4, 6 through one server, 1, 3, 5, 7 through the other
+        answers = []
+        for asset_id, body in shares[i]:
+            status, answer = post(
+                f"{base}/v1/assets/{asset_id}/indicators", json.dumps(body).encode(), "application/json"
+            )
+            answers.append((status, int(answer.get("recomputed_assessments", 0))))
+        return answers
+
+    results = at_once(8, writer)
+    statuses = Counter(status for answers in results for status, _ in answers)
+    assert statuses == {201: len(readings)}  # no 5xx, no conflict, nothing refused
+    recomputed = sum(n for answers in results for _, n in answers)
+    counts = audit_database(migrated_database_url)  # gap-free 1..N per asset, one per observation
+    assert counts == {asset_id: {"readings": per_asset, "assessments": per_asset} for asset_id in assets}
+    in_time_order = [
+        (f"/v1/assets/{asset_id}/indicators", json.dumps(body).encode(), "application/json")
+        for asset_id, body in readings
+    ]
+    stored = snapshot_database(migrated_database_url, assets)
+    replayed = replay_in_order(assets, in_time_order)
+    assert stored == replayed, json_differences(stored, replayed)[:20]
+    accepted = {asset_id: stored[asset_id]["state"][0]["n_accepted"] for asset_id in assets}
+    # Every reading lies inside the calibration, so the classifier took in each one: as many accepted
+    # observations as assessments.
+    assert accepted == {asset_id: counts[asset_id]["assessments"] for asset_id in assets}
+    print(
+        f"\n{n_assets} asset(s), 2 servers, 8 writers: {dict(statuses)}, {recomputed} assessments "
+        f"recomputed for late readings, accepted observations {accepted}"
+    )

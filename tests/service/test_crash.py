@@ -161,6 +161,7 @@ def test_sigkill_at_random_points_loses_no_acknowledged_reading(
     stored_answers: Callable[[str], dict[tuple[str, str], dict[str, Any]]],
     snapshot_database: Callable[..., dict[str, dict[str, Any]]],
     replay_in_order: Callable[..., dict[str, dict[str, Any]]],
+    json_differences: Callable[[Any, Any], list[str]],
 ) -> None:
     started = time.monotonic()
     server = start_server(migrated_database_url, free_port)
@@ -218,7 +219,9 @@ def test_sigkill_at_random_points_loses_no_acknowledged_reading(
 
     order = sorted(acknowledged, key=lambda key: (key[0], key[1]))  # ids are zero-padded: time order
     posts = [reading(asset_id, int(rid.rsplit("-", 1)[1])) for asset_id, rid in order]
-    assert snapshot_database(migrated_database_url, ASSETS) == replay_in_order(assets, posts)
+    stored_timelines = snapshot_database(migrated_database_url, ASSETS)
+    replayed = replay_in_order(assets, posts)
+    assert stored_timelines == replayed, json_differences(stored_timelines, replayed)[:20]
 
     repeats = sum(status == 200 for status, _ in acknowledged.values())
     print(
