@@ -1,12 +1,21 @@
 """A PostgreSQL outage mid-service: ingest answers 503 with Retry-After and stores nothing; once the
-database is reachable again the same app serves again, without a restart (group commit included)."""
+database is reachable again the same app serves again, without a restart (group commit included).
+Once in an app under TestClient, once in a real ``lubmon serve`` process while a gateway ingests."""
 
 from __future__ import annotations
 
+import json
+import re
+import threading
+import time
+import urllib.error
+import urllib.request
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy.engine import make_url
 
@@ -46,3 +55,166 @@ def test_ingest_during_an_outage_is_503_and_recovers(
         assert back.status_code == 201, back.text
         assert back.json()["assessment"]["sequence"] == 2  # nothing of the failed attempt was stored
         assert client.get("/readyz").status_code == 200
+
+
+@dataclass
+class Gateway:
+    """A client that posts indicator readings one after another, each until it is acknowledged."""
+
+    base: str
+    acknowledged: dict[str, tuple[int, dict[str, Any]]] = field(default_factory=dict)
+    bodies: dict[str, dict[str, Any]] = field(default_factory=dict)
+    refusals: list[tuple[int, str | None, str]] = field(default_factory=list)  # status, Retry-After, type
+    connection_errors: int = 0
+    failure: str | None = None
+
+    def run(self, stop: threading.Event) -> None:
+        try:
+            k = 0
+            while not stop.is_set():
+                seconds = f"{k // 3600:02d}:{k // 60 % 60:02d}:{k % 60:02d}"
+                body = {**reading(k), "reading_id": f"r{k:05d}", "measured_at": f"2025-06-01T{seconds}Z"}
+                self.bodies[body["reading_id"]] = body
+                self.acknowledged[body["reading_id"]] = self.post_until_acknowledged(body)
+                k += 1
+        except BaseException as exc:
+            self.failure = f"{type(exc).__name__}: {exc}"
+
+    def post_until_acknowledged(self, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            request = urllib.request.Request(
+                self.base + "/v1/assets/p/indicators",
+                data=json.dumps(body).encode(),
+                method="POST",
+                headers={"content-type": "application/json"},
+            )
+            try:
+                with urllib.request.urlopen(request, timeout=30) as response:
+                    return response.status, json.loads(response.read())
+            except urllib.error.HTTPError as error:
+                problem = json.loads(error.read())
+                self.refusals.append((error.code, error.headers.get("retry-after"), problem.get("type", "")))
+                if error.code != 503:
+                    raise AssertionError(f"{error.code} {problem}") from None
+            except OSError:
+                self.connection_errors += 1  # the server itself must stay up: counted, expected 0
+            time.sleep(0.1)  # a real gateway waits Retry-After; shorter here, to probe the outage often
+        raise AssertionError(f"{body['reading_id']} was not acknowledged within 120 s")
+
+
+def wait_for(condition: Callable[[], bool], what: str, timeout_s: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+def get_status(url: str) -> tuple[int, str | None, str | None]:
+    """Status, Retry-After and problem type of a GET."""
+    try:
+        with urllib.request.urlopen(url, timeout=30) as response:
+            return response.status, None, None
+    except urllib.error.HTTPError as error:
+        return error.code, error.headers.get("retry-after"), json.loads(error.read()).get("type")
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_a_real_server_answers_503_while_its_database_is_cut_off_and_recovers_without_a_restart(
+    migrated_postgresql_url: str,
+    tcp_proxy: Callable[[str, int], Any],
+    start_server: Callable[..., Any],
+    free_port: int,
+    audit_database: Callable[[str], dict[str, dict[str, int]]],
+    stored_answers: Callable[[str], dict[tuple[str, str], dict[str, Any]]],
+    snapshot_database: Callable[..., dict[str, dict[str, Any]]],
+    replay_in_order: Callable[..., dict[str, dict[str, Any]]],
+    json_differences: Callable[[Any, Any], list[str]],
+) -> None:
+    """``lubmon serve`` on PostgreSQL through a TCP proxy; the proxy is cut while a gateway ingests.
+
+    The shared PostgreSQL server is never touched: cutting the proxy refuses new connections and breaks
+    the pooled ones, as a database host that went away does. While it is cut, every ingest answer is
+    503 ``database-unavailable`` with ``Retry-After`` (never 500) and ``/readyz`` is 503; once restored,
+    the same process (same pid, started once) serves again and the gateway's retries go through. In the
+    end the database holds exactly the acknowledged readings, each with its assessment, numbered without
+    gaps, and equal to a sorted replay: nothing of a refused attempt was left half-stored.
+    """
+    url = make_url(migrated_postgresql_url)
+    proxy = tcp_proxy(url.host or "127.0.0.1", url.port or 5432)
+    through_proxy = url.set(host="127.0.0.1", port=proxy.port).render_as_string(hide_password=False)
+    server = start_server(
+        through_proxy,
+        free_port,
+        env={"LUBMON_RETRY_AFTER_S": "3", "LUBMON_DB_CONNECT_TIMEOUT_S": "1", "LUBMON_LOG_LEVEL": "info"},
+    )
+    server.wait_ready()
+    pid = server.process.pid
+    request = urllib.request.Request(
+        server.base + "/v1/assets",
+        data=b'{"asset_id": "p", "name": "p"}',
+        method="POST",
+        headers={"content-type": "application/json"},
+    )
+    with urllib.request.urlopen(request, timeout=30) as response:
+        assert response.status == 201
+
+    gateway = Gateway(server.base)
+    stop = threading.Event()
+    thread = threading.Thread(target=gateway.run, args=(stop,))
+    thread.start()
+    try:
+        wait_for(lambda: len(gateway.acknowledged) >= 15 or gateway.failure is not None, "readings before")
+        before = len(gateway.acknowledged)
+        proxy.cut()
+        cut_at = time.monotonic()
+        # A few seconds and a dozen refused attempts: longer than the connect timeout and the pool's
+        # pre-ping, so the server has seen every kind of failure a lost database gives.
+        wait_for(
+            lambda: (
+                (len(gateway.refusals) >= 12 and time.monotonic() - cut_at > 2.0)
+                or gateway.failure is not None
+            ),
+            "503s during the cut",
+        )
+        during = len(gateway.acknowledged)
+        ready_during = get_status(server.base + "/readyz")
+        alive_during = get_status(server.base + "/healthz")
+        proxy.restore()
+        wait_for(lambda: len(gateway.acknowledged) >= during + 15 or gateway.failure is not None, "recovery")
+        ready_after = get_status(server.base + "/readyz")
+    finally:
+        stop.set()
+        thread.join(timeout=120)
+    assert gateway.failure is None
+    assert gateway.connection_errors == 0
+    assert during - before <= 1  # at most the request whose commit got through as the proxy was cut
+    assert ready_during == (503, "3", "/problems/database-unavailable")
+    assert alive_during[0] == 200
+    assert ready_after[0] == 200
+    assert {status for status, _, _ in gateway.refusals} == {503}  # never a 500
+    assert set(gateway.refusals) == {(503, "3", "/problems/database-unavailable")}
+    assert server.process.poll() is None
+    assert server.process.pid == pid
+    log = server.stop()
+    assert re.findall(r"lubmon\.app pid=(\d+) started", log) == [str(pid)]  # one start: no restart
+
+    counts = audit_database(migrated_postgresql_url)  # gap-free, one assessment per reading
+    answers = stored_answers(migrated_postgresql_url)
+    acknowledged = {("p", rid): ack for rid, ack in gateway.acknowledged.items()}
+    assert set(answers) == set(acknowledged) == {("p", rid) for rid in gateway.bodies}
+    assert counts == {"p": {"readings": len(acknowledged), "assessments": len(acknowledged)}}
+    for key, (_, body) in acknowledged.items():
+        assert body == answers[key], key
+    in_time_order = [
+        ("/v1/assets/p/indicators", json.dumps(gateway.bodies[rid]).encode(), "application/json")
+        for rid in sorted(gateway.acknowledged)
+    ]
+    stored = snapshot_database(migrated_postgresql_url, ["p"])
+    replayed = replay_in_order({"p": {"asset_id": "p", "name": "p"}}, in_time_order)
+    assert stored == replayed, json_differences(stored, replayed)[:20]
+    print(
+        f"\noutage: {len(acknowledged)} readings acknowledged, {len(gateway.refusals)} answers 503 with "
+        f"Retry-After while cut, 0 other errors, same pid {pid}"
+    )
