@@ -178,9 +178,11 @@ def test_eight_writers_through_two_servers_on_one_database_serialise_each_asset(
     """Two ``lubmon serve`` processes on one database, 8 writers split between them, readings shuffled.
 
     Each writer posts its share of the readings of every asset, so each asset is written by several
-    writers through both servers at once, out of time order (late readings recompute across servers).
-    No request may fail; each asset must end with one assessment per reading, numbered 1..N without
-    gap or repeat, and a history, stage and classifier state equal to a sorted replay.
+    writers through both servers at once, out of time order (late readings recompute across servers),
+    and every reading is posted twice, once through each server. No request may fail: each reading is
+    stored once (201) and its copy answered as a repeat (200). Each asset must end with one assessment
+    per reading, numbered 1..N without gap or repeat, and a history, stage and classifier state equal
+    to a sorted replay.
     """
     with ThreadPoolExecutor(2) as pool:  # the two start in parallel: start-up is most of the wait
         servers = list(
@@ -213,22 +215,32 @@ def test_eight_writers_through_two_servers_on_one_database_serialise_each_asset(
     ]
     order = readings[:]
     random.Random(8).shuffle(order)
-    shares = [order[i::8] for i in range(8)]
+    # Each reading is posted twice, by neighbouring writers, so through both servers: writer i posts its
+    # own share interleaved with writer i-1's, one step behind it, so the two copies race.
+    own = [order[i::8] for i in range(8)]
+    shares = [[x for pair in zip(own[i], own[i - 1], strict=False) for x in pair] for i in range(8)]
 
-    def writer(i: int) -> list[tuple[int, int]]:
+    def writer(i: int) -> list[tuple[str, int, dict[str, Any]]]:
         base = servers[i % 2].base  # writers 0, 2, 4, 6 through one server, 1, 3, 5, 7 through the other
         answers = []
         for asset_id, body in shares[i]:
             status, answer = post(
                 f"{base}/v1/assets/{asset_id}/indicators", json.dumps(body).encode(), "application/json"
             )
-            answers.append((status, int(answer.get("recomputed_assessments", 0))))
+            answers.append((f"{asset_id}/{body['reading_id']}", status, answer))
         return answers
 
-    results = at_once(8, writer)
-    statuses = Counter(status for answers in results for status, _ in answers)
-    assert statuses == {201: len(readings)}  # no 5xx, no conflict, nothing refused
-    recomputed = sum(n for answers in results for _, n in answers)
+    results = [answer for answers in at_once(8, writer) for answer in answers]
+    statuses = Counter(status for _, status, _ in results)
+    assert statuses == {201: len(readings), 200: len(readings)}  # no 5xx, no conflict, nothing refused
+    by_reading: dict[str, list[tuple[int, dict[str, Any]]]] = {}
+    for key, status, answer in results:
+        by_reading.setdefault(key, []).append((status, answer))
+    for key, answers in by_reading.items():
+        # Stored once (201), answered to the other copy as a repeat (200) with the same body.
+        assert sorted(status for status, _ in answers) == [200, 201], key
+        assert answers[0][1] == answers[1][1], key
+    recomputed = sum(int(answer["recomputed_assessments"]) for _, status, answer in results if status == 201)
     counts = audit_database(migrated_database_url)  # gap-free 1..N per asset, one per observation
     assert counts == {asset_id: {"readings": per_asset, "assessments": per_asset} for asset_id in assets}
     in_time_order = [
