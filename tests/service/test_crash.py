@@ -22,8 +22,10 @@ Afterwards, on the database the crashes left:
   same floating-point operations in the same order on the same inputs, and stored floats (SQLite REAL,
   PostgreSQL double precision, JSON through orjson) round-trip exactly.
 
-Bounded: ``KILLS`` restarts of about 2.5 s each (the server's start-up) plus a few seconds of ingest and
-the replay; about 60-90 s per engine on a quiet two-core machine. The timeout is a safety net.
+Bounded: ``KILLS`` restarts plus about 7 s of ingest between kills and a few seconds of replay. A restart
+is the server's start-up, mostly imports: 2.5 s on a quiet two-core machine (about 60-70 s per engine
+in all), four times that when the machine is loaded (measured 200-250 s per engine at a load average
+of 8). The timeout is a safety net for such a machine.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ import pytest
 
 from models.surfaces import gaussian_profile
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(400)]
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
 KILLS = 20
 SEED = 20261213
@@ -115,7 +117,8 @@ class Client:
     asset_id: str
     acknowledged: dict[str, tuple[int, dict[str, Any]]] = field(default_factory=dict)
     sent: set[str] = field(default_factory=set)
-    connection_errors: int = 0
+    refused: int = 0  # connections refused: the server was down or starting
+    cut_off: int = 0  # requests the server died under (sent, never answered)
     server_errors: dict[int, int] = field(default_factory=dict)
     failure: str | None = None
     stop_after: int | None = None  # how many readings in all, once the kills are over
@@ -147,8 +150,13 @@ class Client:
                 if error.code < 500:
                     raise AssertionError(f"{path}: {error.code} {answer!r}") from None
                 self.server_errors[error.code] = self.server_errors.get(error.code, 0) + 1
+            except urllib.error.URLError as error:
+                if isinstance(error.reason, ConnectionRefusedError):
+                    self.refused += 1
+                else:
+                    self.cut_off += 1  # reset while sending
             except (OSError, http.client.HTTPException):
-                self.connection_errors += 1  # the server died under the request, or is starting
+                self.cut_off += 1  # reset, or closed without an answer
             time.sleep(0.05)
         raise AssertionError(f"{path} was not acknowledged within 120 s")
 
@@ -228,7 +236,8 @@ def test_sigkill_at_random_points_loses_no_acknowledged_reading(
         f"\n{migrated_database_url.split(':', 1)[0]}: {KILLS} kills, {len(acknowledged)} readings "
         f"acknowledged ({repeats} as repeats: killed after the commit, before the answer), "
         f"{sum(c['assessments'] for c in stored.values())} assessments, lost 0, duplicates 0, "
-        f"{sum(c.connection_errors for c in clients)} connection errors, "
+        f"{sum(c.cut_off for c in clients)} requests cut off by a kill, "
+        f"{sum(c.refused for c in clients)} connections refused while down, "
         f"5xx {sum(sum(c.server_errors.values()) for c in clients)}, "
         f"{killed_s:.0f} s of ingest and kills, {time.monotonic() - started:.0f} s in all"
     )
