@@ -8,15 +8,18 @@ so a test can prove that a rejected request changed nothing stored.
 from __future__ import annotations
 
 import contextlib
+import http.client
+import json
 import os
 import shutil
 import signal
 import subprocess
 import sys
 import time
+import urllib.error
 import urllib.request
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
@@ -195,6 +198,20 @@ class Server:
     def _kill_group(self) -> None:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(self.process.pid, signal.SIGKILL)
+
+    def post(self, path: str, body: Any) -> tuple[int, Any]:
+        """POST ``body`` as JSON; the status and the JSON answer (problems included)."""
+        request = urllib.request.Request(
+            self.base + path,
+            data=json.dumps(body).encode(),
+            method="POST",
+            headers={"content-type": "application/json"},
+        )
+        try:
+            with urllib.request.urlopen(request, timeout=30) as response:
+                return response.status, json.loads(response.read())
+        except urllib.error.HTTPError as error:
+            return error.code, json.loads(error.read())
 
     def wait_ready(self, timeout_s: float = 60.0) -> None:
         """Wait until ``/readyz`` answers 200 (the database is reachable and migrated)."""
@@ -413,6 +430,71 @@ def timeline_snapshot(url: str, asset_ids: Iterable[str], data_dir: Path) -> dic
 
 Post = tuple[str, bytes, str]
 """An ingest request as a client sends it: path (with any query), body, Content-Type."""
+
+
+@dataclass
+class Gateway:
+    """A plant gateway in front of a real server: it retries each request until it gets a 2xx.
+
+    A connection error or a 5xx is retried after ``pause_s`` (a real gateway would wait Retry-After; the
+    tests probe more often); a 4xx fails the test. What went wrong meanwhile is counted: connections
+    refused (the server is down or starting), requests cut off (sent but never answered) and every 5xx
+    with its Retry-After and problem type. :meth:`run` posts requests until they run out, keeping a
+    failure in ``failure``, for a thread.
+    """
+
+    base: str
+    pause_s: float = 0.05
+    sent: dict[tuple[str, str], Post] = field(default_factory=dict)
+    acknowledged: dict[tuple[str, str], tuple[int, Any]] = field(default_factory=dict)
+    refused: int = 0
+    cut_off: int = 0
+    server_errors: list[tuple[int, str | None, str | None]] = field(default_factory=list)
+    failure: str | None = None
+
+    def run(self, requests: Iterable[tuple[tuple[str, str], Post]]) -> None:
+        """Post each ((asset_id, reading_id), request) until it is acknowledged."""
+        try:
+            for key, post in requests:
+                self.post_until_acknowledged(key, post)
+        except BaseException as exc:
+            self.failure = f"{type(exc).__name__}: {exc}"
+
+    def post_until_acknowledged(
+        self, key: tuple[str, str], post: Post, timeout_s: float = 120.0
+    ) -> tuple[int, Any]:
+        path, body, content_type = post
+        self.sent[key] = post
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            request = urllib.request.Request(
+                self.base + path, data=body, method="POST", headers={"content-type": content_type}
+            )
+            try:
+                with urllib.request.urlopen(request, timeout=30) as response:
+                    self.acknowledged[key] = (response.status, json.loads(response.read()))
+                    return self.acknowledged[key]
+            except urllib.error.HTTPError as error:
+                answer = error.read()
+                if error.code < 500:
+                    raise AssertionError(f"{path}: {error.code} {answer!r}") from None
+                problem_type = json.loads(answer).get("type") if answer.startswith(b"{") else None
+                self.server_errors.append((error.code, error.headers.get("retry-after"), problem_type))
+            except urllib.error.URLError as error:
+                if isinstance(error.reason, ConnectionRefusedError):
+                    self.refused += 1
+                else:
+                    self.cut_off += 1  # reset while sending
+            except (OSError, http.client.HTTPException):
+                self.cut_off += 1  # reset, or closed without an answer
+            time.sleep(self.pause_s)
+        raise AssertionError(f"{path} was not acknowledged within {timeout_s:g} s")
+
+
+@pytest.fixture
+def make_gateway() -> Callable[..., Gateway]:
+    """Factory ``make_gateway(base, pause_s=0.05)`` of :class:`Gateway` clients."""
+    return Gateway
 
 
 @pytest.fixture

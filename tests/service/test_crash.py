@@ -30,15 +30,12 @@ of 8). The timeout is a safety net for such a machine.
 
 from __future__ import annotations
 
-import http.client
+import functools
 import json
 import random
 import threading
 import time
-import urllib.error
-import urllib.request
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -63,7 +60,10 @@ def measured_at(k: int) -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(START_S + READING_INTERVAL_S * k))
 
 
-def reading(asset_id: str, k: int) -> tuple[str, bytes, str]:
+Post = tuple[str, bytes, str]  # path, body, Content-Type, as the fixtures take it
+
+
+def reading(asset_id: str, k: int) -> Post:
     """Reading ``k`` of an asset as (path, body, Content-Type); the same for the same arguments.
 
     Every tenth is a film thickness, every 25th a roughness profile, every tenth (offset 5) a binary
@@ -94,7 +94,7 @@ def reading(asset_id: str, k: int) -> tuple[str, bytes, str]:
     return _json(f"{base}/indicators", reading_id, k, body)
 
 
-def _json(path: str, reading_id: str, k: int, body: dict[str, Any]) -> tuple[str, bytes, str]:
+def _json(path: str, reading_id: str, k: int, body: dict[str, Any]) -> Post:
     full = {"reading_id": reading_id, "measured_at": measured_at(k), **body}
     return path, json.dumps(full).encode(), "application/json"
 
@@ -109,56 +109,12 @@ def posting_order() -> list[int]:
     return order
 
 
-@dataclass
-class Client:
-    """A gateway posting one asset's readings in order, each until it is acknowledged."""
-
-    base: str
-    asset_id: str
-    acknowledged: dict[str, tuple[int, dict[str, Any]]] = field(default_factory=dict)
-    sent: set[str] = field(default_factory=set)
-    refused: int = 0  # connections refused: the server was down or starting
-    cut_off: int = 0  # requests the server died under (sent, never answered)
-    server_errors: dict[int, int] = field(default_factory=dict)
-    failure: str | None = None
-    stop_after: int | None = None  # how many readings in all, once the kills are over
-
-    def run(self, stop: threading.Event) -> None:
-        try:
-            for k in posting_order():
-                if stop.is_set() and self.stop_after is None:
-                    self.stop_after = len(self.acknowledged) + AFTER_LAST_KILL
-                if self.stop_after is not None and len(self.acknowledged) >= self.stop_after:
-                    return
-                self.acknowledged[f"{self.asset_id}-{k:05d}"] = self.post_until_acknowledged(k)
-        except BaseException as exc:
-            self.failure = f"{type(exc).__name__}: {exc}"
-
-    def post_until_acknowledged(self, k: int) -> tuple[int, dict[str, Any]]:
-        path, body, content_type = reading(self.asset_id, k)
-        self.sent.add(f"{self.asset_id}-{k:05d}")
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            request = urllib.request.Request(
-                self.base + path, data=body, method="POST", headers={"content-type": content_type}
-            )
-            try:
-                with urllib.request.urlopen(request, timeout=30) as response:
-                    return response.status, json.loads(response.read())
-            except urllib.error.HTTPError as error:
-                answer = error.read()
-                if error.code < 500:
-                    raise AssertionError(f"{path}: {error.code} {answer!r}") from None
-                self.server_errors[error.code] = self.server_errors.get(error.code, 0) + 1
-            except urllib.error.URLError as error:
-                if isinstance(error.reason, ConnectionRefusedError):
-                    self.refused += 1
-                else:
-                    self.cut_off += 1  # reset while sending
-            except (OSError, http.client.HTTPException):
-                self.cut_off += 1  # reset, or closed without an answer
-            time.sleep(0.05)
-        raise AssertionError(f"{path} was not acknowledged within 120 s")
+def readings_until(asset_id: str, done: Callable[[], bool]) -> Iterator[tuple[tuple[str, str], Post]]:
+    """The asset's readings in posting order, until ``done()``."""
+    for k in posting_order():
+        if done():
+            return
+        yield (asset_id, f"{asset_id}-{k:05d}"), reading(asset_id, k)
 
 
 def test_sigkill_at_random_points_loses_no_acknowledged_reading(
@@ -167,6 +123,7 @@ def test_sigkill_at_random_points_loses_no_acknowledged_reading(
     free_port: int,
     audit_database: Callable[[str], dict[str, dict[str, int]]],
     stored_answers: Callable[[str], dict[tuple[str, str], dict[str, Any]]],
+    make_gateway: Callable[..., Any],
     snapshot_database: Callable[..., dict[str, dict[str, Any]]],
     replay_in_order: Callable[..., dict[str, dict[str, Any]]],
     json_differences: Callable[[Any, Any], list[str]],
@@ -176,18 +133,23 @@ def test_sigkill_at_random_points_loses_no_acknowledged_reading(
     server.wait_ready()
     assets = {asset_id: {"asset_id": asset_id, "name": asset_id} for asset_id in ASSETS}
     for body in assets.values():
-        request = urllib.request.Request(
-            server.base + "/v1/assets",
-            data=json.dumps(body).encode(),
-            method="POST",
-            headers={"content-type": "application/json"},
-        )
-        with urllib.request.urlopen(request, timeout=30) as response:
-            assert response.status == 201
+        assert server.post("/v1/assets", body)[0] == 201
 
-    clients = [Client(server.base, asset_id) for asset_id in ASSETS]
+    clients = [make_gateway(server.base) for _ in ASSETS]
     kills_over = threading.Event()
-    threads = [threading.Thread(target=client.run, args=(kills_over,)) for client in clients]
+    stop_at: dict[int, int] = {}
+
+    def done(i: int) -> bool:
+        """Once the kills are over, each client posts AFTER_LAST_KILL more readings and stops."""
+        if kills_over.is_set():
+            stop_at.setdefault(i, len(clients[i].acknowledged) + AFTER_LAST_KILL)
+            return len(clients[i].acknowledged) >= stop_at[i]
+        return False
+
+    threads = [
+        threading.Thread(target=client.run, args=(readings_until(asset_id, functools.partial(done, i)),))
+        for i, (client, asset_id) in enumerate(zip(clients, ASSETS, strict=True))
+    ]
     for thread in threads:
         thread.start()
     delays = random.Random(SEED)
@@ -213,8 +175,8 @@ def test_sigkill_at_random_points_loses_no_acknowledged_reading(
 
     stored = audit_database(migrated_database_url)
     answers = stored_answers(migrated_database_url)
-    acknowledged = {(c.asset_id, rid): ack for c in clients for rid, ack in c.acknowledged.items()}
-    sent = {(c.asset_id, rid) for c in clients for rid in c.sent}
+    acknowledged = {key: ack for client in clients for key, ack in client.acknowledged.items()}
+    sent = {key for client in clients for key in client.sent}
     lost = set(acknowledged) - set(answers)
     unsent = set(answers) - sent
     assert lost == set()
@@ -225,8 +187,7 @@ def test_sigkill_at_random_points_loses_no_acknowledged_reading(
     for key, (_, body) in acknowledged.items():
         assert body == answers[key], key  # the client was told what was stored, repeats included
 
-    order = sorted(acknowledged, key=lambda key: (key[0], key[1]))  # ids are zero-padded: time order
-    posts = [reading(asset_id, int(rid.rsplit("-", 1)[1])) for asset_id, rid in order]
+    posts = [post for client in clients for _, post in sorted(client.sent.items())]  # ids sort by time
     stored_timelines = snapshot_database(migrated_database_url, ASSETS)
     replayed = replay_in_order(assets, posts)
     assert stored_timelines == replayed, json_differences(stored_timelines, replayed)[:20]
@@ -238,7 +199,7 @@ def test_sigkill_at_random_points_loses_no_acknowledged_reading(
         f"{sum(c['assessments'] for c in stored.values())} assessments, lost 0, duplicates 0, "
         f"{sum(c.cut_off for c in clients)} requests cut off by a kill, "
         f"{sum(c.refused for c in clients)} connections refused while down, "
-        f"5xx {sum(sum(c.server_errors.values()) for c in clients)}, "
+        f"5xx {sum(len(c.server_errors) for c in clients)}, "
         f"{killed_s:.0f} s of ingest and kills, {time.monotonic() - started:.0f} s in all"
     )
     assert all(not client.server_errors for client in clients), [c.server_errors for c in clients]

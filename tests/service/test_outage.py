@@ -10,8 +10,7 @@ import threading
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -57,50 +56,17 @@ def test_ingest_during_an_outage_is_503_and_recovers(
         assert client.get("/readyz").status_code == 200
 
 
-@dataclass
-class Gateway:
-    """A client that posts indicator readings one after another, each until it is acknowledged."""
-
-    base: str
-    acknowledged: dict[str, tuple[int, dict[str, Any]]] = field(default_factory=dict)
-    bodies: dict[str, dict[str, Any]] = field(default_factory=dict)
-    refusals: list[tuple[int, str | None, str]] = field(default_factory=list)  # status, Retry-After, type
-    connection_errors: int = 0
-    failure: str | None = None
-
-    def run(self, stop: threading.Event) -> None:
-        try:
-            k = 0
-            while not stop.is_set():
-                seconds = f"{k // 3600:02d}:{k // 60 % 60:02d}:{k % 60:02d}"
-                body = {**reading(k), "reading_id": f"r{k:05d}", "measured_at": f"2025-06-01T{seconds}Z"}
-                self.bodies[body["reading_id"]] = body
-                self.acknowledged[body["reading_id"]] = self.post_until_acknowledged(body)
-                k += 1
-        except BaseException as exc:
-            self.failure = f"{type(exc).__name__}: {exc}"
-
-    def post_until_acknowledged(self, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            request = urllib.request.Request(
-                self.base + "/v1/assets/p/indicators",
-                data=json.dumps(body).encode(),
-                method="POST",
-                headers={"content-type": "application/json"},
-            )
-            try:
-                with urllib.request.urlopen(request, timeout=30) as response:
-                    return response.status, json.loads(response.read())
-            except urllib.error.HTTPError as error:
-                problem = json.loads(error.read())
-                self.refusals.append((error.code, error.headers.get("retry-after"), problem.get("type", "")))
-                if error.code != 503:
-                    raise AssertionError(f"{error.code} {problem}") from None
-            except OSError:
-                self.connection_errors += 1  # the server itself must stay up: counted, expected 0
-            time.sleep(0.1)  # a real gateway waits Retry-After; shorter here, to probe the outage often
-        raise AssertionError(f"{body['reading_id']} was not acknowledged within 120 s")
+def readings_until(stop: threading.Event) -> Iterator[tuple[tuple[str, str], tuple[str, bytes, str]]]:
+    """Indicator readings of asset p, one a second of measured time, until ``stop`` is set."""
+    k = 0
+    while not stop.is_set():
+        seconds = f"{k // 3600:02d}:{k // 60 % 60:02d}:{k % 60:02d}"
+        body = {**reading(k), "reading_id": f"r{k:05d}", "measured_at": f"2025-06-01T{seconds}Z"}
+        yield (
+            ("p", body["reading_id"]),
+            ("/v1/assets/p/indicators", json.dumps(body).encode(), "application/json"),
+        )
+        k += 1
 
 
 def wait_for(condition: Callable[[], bool], what: str, timeout_s: float = 60.0) -> None:
@@ -131,6 +97,7 @@ def test_a_real_server_answers_503_while_its_database_is_cut_off_and_recovers_wi
     snapshot_database: Callable[..., dict[str, dict[str, Any]]],
     replay_in_order: Callable[..., dict[str, dict[str, Any]]],
     json_differences: Callable[[Any, Any], list[str]],
+    make_gateway: Callable[..., Any],
 ) -> None:
     """``lubmon serve`` on PostgreSQL through a TCP proxy; the proxy is cut while a gateway ingests.
 
@@ -151,18 +118,11 @@ def test_a_real_server_answers_503_while_its_database_is_cut_off_and_recovers_wi
     )
     server.wait_ready()
     pid = server.process.pid
-    request = urllib.request.Request(
-        server.base + "/v1/assets",
-        data=b'{"asset_id": "p", "name": "p"}',
-        method="POST",
-        headers={"content-type": "application/json"},
-    )
-    with urllib.request.urlopen(request, timeout=30) as response:
-        assert response.status == 201
+    assert server.post("/v1/assets", {"asset_id": "p", "name": "p"})[0] == 201
 
-    gateway = Gateway(server.base)
+    gateway = make_gateway(server.base, pause_s=0.1)
     stop = threading.Event()
-    thread = threading.Thread(target=gateway.run, args=(stop,))
+    thread = threading.Thread(target=gateway.run, args=(readings_until(stop),))
     thread.start()
     try:
         wait_for(lambda: len(gateway.acknowledged) >= 15 or gateway.failure is not None, "readings before")
@@ -173,7 +133,7 @@ def test_a_real_server_answers_503_while_its_database_is_cut_off_and_recovers_wi
         # pre-ping, so the server has seen every kind of failure a lost database gives.
         wait_for(
             lambda: (
-                (len(gateway.refusals) >= 12 and time.monotonic() - cut_at > 2.0)
+                (len(gateway.server_errors) >= 12 and time.monotonic() - cut_at > 2.0)
                 or gateway.failure is not None
             ),
             "503s during the cut",
@@ -188,13 +148,13 @@ def test_a_real_server_answers_503_while_its_database_is_cut_off_and_recovers_wi
         stop.set()
         thread.join(timeout=120)
     assert gateway.failure is None
-    assert gateway.connection_errors == 0
+    assert (gateway.refused, gateway.cut_off) == (0, 0)  # the server itself stayed up and answered
     assert during - before <= 1  # at most the request whose commit got through as the proxy was cut
     assert ready_during == (503, "3", "/problems/database-unavailable")
     assert alive_during[0] == 200
     assert ready_after[0] == 200
-    assert {status for status, _, _ in gateway.refusals} == {503}  # never a 500
-    assert set(gateway.refusals) == {(503, "3", "/problems/database-unavailable")}
+    assert {status for status, _, _ in gateway.server_errors} == {503}  # never a 500
+    assert set(gateway.server_errors) == {(503, "3", "/problems/database-unavailable")}
     assert server.process.poll() is None
     assert server.process.pid == pid
     log = server.stop()
@@ -202,19 +162,16 @@ def test_a_real_server_answers_503_while_its_database_is_cut_off_and_recovers_wi
 
     counts = audit_database(migrated_postgresql_url)  # gap-free, one assessment per reading
     answers = stored_answers(migrated_postgresql_url)
-    acknowledged = {("p", rid): ack for rid, ack in gateway.acknowledged.items()}
-    assert set(answers) == set(acknowledged) == {("p", rid) for rid in gateway.bodies}
+    acknowledged = gateway.acknowledged
+    assert set(answers) == set(acknowledged) == set(gateway.sent)
     assert counts == {"p": {"readings": len(acknowledged), "assessments": len(acknowledged)}}
     for key, (_, body) in acknowledged.items():
         assert body == answers[key], key
-    in_time_order = [
-        ("/v1/assets/p/indicators", json.dumps(gateway.bodies[rid]).encode(), "application/json")
-        for rid in sorted(gateway.acknowledged)
-    ]
+    in_time_order = [post for _, post in sorted(gateway.sent.items())]
     stored = snapshot_database(migrated_postgresql_url, ["p"])
     replayed = replay_in_order({"p": {"asset_id": "p", "name": "p"}}, in_time_order)
     assert stored == replayed, json_differences(stored, replayed)[:20]
     print(
-        f"\noutage: {len(acknowledged)} readings acknowledged, {len(gateway.refusals)} answers 503 with "
+        f"\noutage: {len(acknowledged)} readings acknowledged, {len(gateway.server_errors)} answers 503 with "
         f"Retry-After while cut, 0 other errors, same pid {pid}"
     )
