@@ -28,6 +28,10 @@
     { key: "crfa", field: "crfa", short: "CRFA", name: "Contact resonance amplitude", unit: "(m/s²)²/Hz",
       factor: 1, log: true },
   ];
+  const INDICATOR = Object.fromEntries(INDICATORS.map((ind) => [ind.key, ind]));
+  // Every indicator value the page writes (the table, the trend tooltips, the spectrum) has this many
+  // significant digits, so one CRF reads the same everywhere (3813 Hz, not 3810 Hz in one place).
+  const INDICATOR_DIGITS = 4;
   // What each stage means on the shop floor: the paper's contact-based stages (Xu et al. 2025, section 2; close probabilities as a transition: section 3).
   const STAGE_HINT = {
     good_lubrication: "No asperity contact: the oil film carries the load. No action needed.",
@@ -181,9 +185,10 @@
     return `${ind ? ind.short : indicator || ""} ${FLAG_TEXT[kind] || kind}`.trim();
   }
 
-  function value(ind, raw) {
-    if (raw === null || raw === undefined) return "missing";
-    return `${C.formatNumber(raw * ind.factor)} ${ind.unit}`;
+  /** An indicator's value, given in SI units (m, Hz, (m/s²)²/Hz), as the page writes it, with its unit. */
+  function indicatorText(ind, si) {
+    if (si === null || si === undefined) return "missing";
+    return `${C.formatNumber(si * ind.factor, INDICATOR_DIGITS)} ${ind.unit}`;
   }
 
   function percent(p) {
@@ -358,9 +363,8 @@
     for (const ind of INDICATORS) {
       const points = assessments.map((a) => {
         const key = stageKey(a);
-        const v = indicatorOf(a, ind);
-        return { x: Date.parse(a.measured_at), y: v, colour: STAGE_COLOUR[key],
-          title: `${when(a.measured_at)}: ${ind.short} ${v === null ? "missing" : `${C.formatNumber(v)} ${ind.unit}`}` };
+        return { x: Date.parse(a.measured_at), y: indicatorOf(a, ind), colour: STAGE_COLOUR[key],
+          title: `${when(a.measured_at)}: ${ind.short} ${indicatorText(ind, a.indicators ? a.indicators[ind.field] : null)}` };
       });
       const values = points.map((p) => p.y).filter((v) => v !== null && v > 0);
       const log = ind.log && values.length && Math.max(...values) / Math.min(...values) > 30;
@@ -420,20 +424,21 @@
     note.textContent = `Smoothed power spectral density of the latest window (${when(spectrum.measured_at)}). ` +
       (spectrum.has_resonance ? "The contact resonance is marked." : "No clear resonance was found in this window.");
     const points = spectrum.frequencies_hz.map((f, i) => ({ x: f, y: spectrum.psd[i] }));
-    const crfText = `CRF ${C.formatNumber(spectrum.crf_hz, 4)} Hz`;
+    const crfText = `CRF ${indicatorText(INDICATOR.crf, spectrum.crf_hz)}`;
+    const crfaText = `CRFA ${indicatorText(INDICATOR.crfa, spectrum.crfa)}`;
     box.append(C.plot({
       width: 460, height: 300, cls: "spectrum", x: { type: "log", label: "frequency [Hz]" },
       y: { type: "log", label: "PSD [(m/s²)²/Hz]" }, margin: { left: 78, right: 14, bottom: 44 },
-      title: `Vibration spectrum; ${crfText}, CRFA ${C.formatNumber(spectrum.crfa)} (m/s²)²/Hz`,
+      title: `Vibration spectrum; ${crfText}, ${crfaText}`,
       series: [
         { label: "PSD", colour: "#1f2937", points, line: true, width: 1.3 },
         { label: "CRF", colour: "#c62828", line: false, dots: true, radius: 5,
-          points: [{ x: spectrum.crf_hz, y: spectrum.crfa, title: `${crfText}, CRFA ${C.formatNumber(spectrum.crfa)} (m/s²)²/Hz`,
+          points: [{ x: spectrum.crf_hz, y: spectrum.crfa, title: `${crfText}, ${crfaText}`,
             attrs: { class: "dot crf-point" } }] },
       ],
       vlines: [{ x: spectrum.crf_hz, label: crfText, labelAt: "bottom", colour: "#c62828", cls: "crf-line", attrs: { "data-crf-hz": spectrum.crf_hz } }],
     }));
-    box.append(node("p", { class: "crf-value", text: `${crfText}; CRFA ${C.formatNumber(spectrum.crfa)} (m/s²)²/Hz` }));
+    box.append(node("p", { class: "crf-value", text: `${crfText}; ${crfaText}` }));
   }
 
   function renderLatestTable(latest) {
@@ -453,7 +458,7 @@
       const m = latest.memberships[ind.key];
       return node("tr", { "data-indicator": ind.key }, [
         node("th", { scope: "row", text: `${ind.name} (${ind.short})` }),
-        node("td", { text: value(ind, latest.indicators[ind.field]) }),
+        node("td", { text: indicatorText(ind, latest.indicators[ind.field]) }),
         node("td", { text: percent(latest.weights[ind.key]) }),
         ...STAGES.map((s) => node("td", { text: m ? C.formatNumber(m[s]) : "missing" })),
       ]);

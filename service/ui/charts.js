@@ -98,7 +98,7 @@
     return newDay ? [clock, date] : [clock];
   }
 
-  /** Compact number text: 3 significant digits, exponent form outside [1e-3, 1e5). */
+  /** Compact number text: `digits` significant digits (3 unless given), exponent form outside [1e-3, 1e5). */
   function formatNumber(v, digits) {
     if (v === null || v === undefined || !Number.isFinite(v)) return "n/a";
     const p = digits || 3;

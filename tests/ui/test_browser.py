@@ -159,8 +159,15 @@ def open_asset(page: Any, asset_id: str) -> None:
     page.wait_for(showing(asset_id), timeout_s=TIMEOUT_S, what=f"{asset_id} opened")
 
 
-def significant(value: float, digits: int) -> str:
-    """A number to ``digits`` significant digits as the page writes it (1e-3 <= |value| < 1e5)."""
+INDICATOR_DIGITS = 4  # the page writes every indicator value with 4 significant digits
+
+
+def significant(value: float, digits: int = INDICATOR_DIGITS) -> str:
+    """A number to ``digits`` significant digits as the page writes it: plain in [1e-3, 1e5), else as
+    ``<mantissa>e<exponent>`` with trailing zeros dropped (``9.86e-8``)."""
+    if value != 0 and not 1e-3 <= abs(value) < 1e5:
+        mantissa, exponent = f"{value:.{digits - 1}e}".split("e")
+        return f"{float(mantissa):g}e{int(exponent)}"
     return f"{float(f'{value:.{digits}g}'):g}"
 
 
@@ -269,6 +276,7 @@ def test_the_page_shows_the_replayed_simulation(page: Any, served: dict[str, Any
         page,
         "return [...document.querySelectorAll('#trends figure')].map(f => ({key: f.dataset.indicator, "
         "dots: f.querySelectorAll('circle.dot').length, "
+        "last: [...f.querySelectorAll('circle.dot title')].pop().textContent, "
         "caption: f.querySelector('figcaption').textContent}));",
     )
     assert [t["key"] for t in trends] == ["oft", "wsr", "crf", "crfa"]
@@ -299,8 +307,16 @@ def test_the_page_shows_the_replayed_simulation(page: Any, served: dict[str, Any
         "Contact resonance amplitude (CRFA)",
         "Stage probability",
     ]
-    assert table[0][1] == f"{significant(last['indicators']['oft_m'] * 1e6, 3)} µm"
-    assert table[2][1] == f"{significant(last['indicators']['crf_hz'], 3)} Hz"
+    # One formatter for every indicator value: the table, the trend tooltips and the spectrum agree.
+    shown = {
+        "oft_m": f"{significant(last['indicators']['oft_m'] * 1e6)} µm",
+        "wsr_m": f"{significant(last['indicators']['wsr_m'] * 1e6)} µm",
+        "crf_hz": f"{significant(last['indicators']['crf_hz'])} Hz",
+        "crfa": f"{significant(last['indicators']['crfa'])} (m/s²)²/Hz",
+    }
+    assert [r[1] for r in table[:4]] == list(shown.values())
+    for trend, (field, text) in zip(trends, shown.items(), strict=True):
+        assert trend["last"].endswith(f": {trend['key'].upper()} {text}"), (field, trend["last"])
     assert table[-1][-1] == "100.0%"  # p(severe wear) rounds to 1 in the last sample
 
     # The spectrum, with the API's CRF marked and written out.
@@ -316,9 +332,11 @@ def test_the_page_shows_the_replayed_simulation(page: Any, served: dict[str, Any
     )
     assert marked["crf"] == marked["line"] == spectrum["crf_hz"]
     assert marked["path"] == len(spectrum["psd"])  # every PSD point drawn
-    crf_text = f"CRF {significant(spectrum['crf_hz'], 4)} Hz"
+    crf_text = f"CRF {significant(spectrum['crf_hz'])} Hz"
     assert marked["label"] == crf_text
-    assert marked["text"].startswith(crf_text)
+    assert marked["text"] == f"{crf_text}; CRFA {significant(spectrum['crfa'])} (m/s²)²/Hz"
+    # The latest window formed the latest assessment, so the spectrum writes the table's numbers.
+    assert marked["text"] == f"CRF {shown['crf_hz']}; CRFA {shown['crfa']}"
 
     # The paper-method asset explains itself with memberships rather than evidence.
     open_asset(page, "rig-2")
