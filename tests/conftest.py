@@ -22,6 +22,8 @@ PostgreSQL
 Helpers
     ``tcp_proxy``: a factory of loopback TCP forwarders that a test can cut and restore, to make a database
     unreachable without touching the shared server.
+    ``lubmon_wheel``: lubmon's wheel, built from this checkout once per run for the tests that check what
+    a non-editable install carries.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ import os
 import secrets
 import shutil
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -327,6 +331,37 @@ def tcp_proxy() -> Iterator[Callable[[str, int], TcpProxy]]:
     yield start
     for proxy in proxies:
         proxy.cut()
+
+
+@pytest.fixture(scope="session")
+def lubmon_wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """lubmon's wheel, built once per run from this checkout (``pip wheel --no-deps --no-build-isolation``).
+
+    The build takes up to a minute on a busy machine; it counts against the first test that asks for it
+    (such tests carry ``slow`` and a timeout that allows for it). Tests must not change the file.
+    """
+    out = tmp_path_factory.mktemp("wheel")
+    root = Path(__file__).resolve().parents[1]
+    build = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            str(out),
+            str(root),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+    assert build.returncode == 0, build.stderr
+    (wheel,) = out.glob("lubmon-*.whl")
+    return wheel
 
 
 # --- reporting: show that the PostgreSQL tests ran, and never let them skip silently under CI ---------

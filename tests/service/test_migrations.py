@@ -157,32 +157,21 @@ def test_cli_upgrade_works_from_any_directory(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.timeout(300)
-def test_a_built_wheel_carries_the_migrations(tmp_path: Path) -> None:
+def test_a_built_wheel_carries_the_migrations(lubmon_wheel: Path, tmp_path: Path) -> None:
     """A non-editable install finds the migrations inside the package, from any directory."""
-    root = Path(__file__).resolve().parents[2]
-    wheels = tmp_path / "wheels"
-    build = subprocess.run(
+    target = tmp_path / "site"
+    install = subprocess.run(
         [
             sys.executable,
             "-m",
             "pip",
-            "wheel",
+            "install",
             "--quiet",
             "--no-deps",
-            "--no-build-isolation",
-            "-w",
-            str(wheels),
-            str(root),
+            "--target",
+            str(target),
+            str(lubmon_wheel),
         ],
-        capture_output=True,
-        text=True,
-        timeout=240,
-    )
-    assert build.returncode == 0, build.stderr
-    (wheel,) = wheels.glob("lubmon-*.whl")
-    target = tmp_path / "site"
-    install = subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(target), str(wheel)],
         capture_output=True,
         text=True,
         timeout=240,

@@ -7,8 +7,6 @@ on both engines, and that a built wheel carries them.
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -107,28 +105,8 @@ def test_the_page_fetches_nothing_from_another_origin() -> None:
 
 @pytest.mark.slow
 @pytest.mark.timeout(300)
-def test_a_built_wheel_carries_the_page(tmp_path: Path) -> None:
-    root = Path(__file__).resolve().parents[2]
-    build = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "wheel",
-            "--quiet",
-            "--no-deps",
-            "--no-build-isolation",
-            "-w",
-            str(tmp_path),
-            str(root),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=240,
-    )
-    assert build.returncode == 0, build.stderr
-    (wheel,) = tmp_path.glob("lubmon-*.whl")
-    with zipfile.ZipFile(wheel) as archive:
+def test_a_built_wheel_carries_the_page(lubmon_wheel: Path) -> None:
+    with zipfile.ZipFile(lubmon_wheel) as archive:
         names = set(archive.namelist())
         for name in ui.FILES:
             assert f"service/ui/{name}" in names
