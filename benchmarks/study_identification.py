@@ -103,7 +103,7 @@ def simulation_source(cache: Path | None) -> Callable[..., Columns]:
     The rig's calibration run is, as in the paper's section 4.1, the mean of four repeats (seeds
     A, A + 10000, ...: regenerated surfaces and vibration noise); its test run is one more repeat.
     """
-    from service.cli.calibrate import read_csv_columns, simulate_scenario
+    from service.cli.calibrate import read_csv_columns, simulate_run
     from service.cli.simulate import write_columns_csv
 
     if cache is not None:
@@ -114,7 +114,7 @@ def simulation_source(cache: Path | None) -> Callable[..., Columns]:
         path = None if cache is None else cache / f"{key}.csv"
         if path is not None and path.exists():
             return dict(read_csv_columns(path))
-        cols = simulate_scenario(scenario, seed=seed, **kw)
+        cols = dict(simulate_run(scenario, seed=seed, **kw).to_columns())
         if path is not None:
             write_columns_csv(path, cols)
         return cols

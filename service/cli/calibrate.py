@@ -95,27 +95,6 @@ def simulate_run(
     )
 
 
-def simulate_scenario(
-    scenario: str,
-    *,
-    seed: int,
-    load_n: float | None = None,
-    speed_steps: int | None = None,
-    roughness_steps: int | None = None,
-    progress: Callable[[int, int], None] | None = None,
-) -> dict[str, list[Any]]:
-    """The table of a simulated scenario as columns (see :func:`simulate_run`)."""
-    run = simulate_run(
-        scenario,
-        seed=seed,
-        load_n=load_n,
-        speed_steps=speed_steps,
-        roughness_steps=roughness_steps,
-        progress=progress,
-    )
-    return dict(run.to_columns())
-
-
 def _lubmon_version() -> str:
     try:
         from importlib.metadata import version

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from service.cli._options import add_database_url_option
+
 DESCRIPTION = """\
 Manage the database schema. The database is LUBMON_DATABASE_URL (default: SQLite file lubmon.db under
 LUBMON_DATA_DIR, ./var) or --database-url. lubmon never creates tables by itself: run
@@ -24,7 +26,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--database-url", help="database to act on (default: LUBMON_DATABASE_URL)")
+    add_database_url_option(parser)
     actions = parser.add_subparsers(dest="db_command", metavar="ACTION", required=True)
     upgrade = actions.add_parser("upgrade", help="apply migrations (default: up to head)")
     upgrade.add_argument("revision", nargs="?", default="head", help="target revision (default: head)")

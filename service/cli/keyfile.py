@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from service.cli._options import add_database_url_option, add_scope_option
+
 if TYPE_CHECKING:
     from service.db.session import SessionFactories
 
@@ -33,16 +35,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--database-url", help="database to act on (default: LUBMON_DATABASE_URL)")
+    add_database_url_option(parser)
     parser.add_argument("--key-file", type=Path, required=True, help="file holding the key (lbm_...)")
     parser.add_argument("--name", required=True, help="who or what uses the key, e.g. 'prometheus'")
-    parser.add_argument(
-        "--scope",
-        action="append",
-        required=True,
-        choices=["ingest", "read", "metrics", "admin"],
-        help="a scope of the key; repeat for several",
-    )
+    add_scope_option(parser)
     parser.add_argument(
         "--replace", action="store_true", help="revoke the other active keys that have the same name"
     )

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from service.cli._options import add_database_url_option, add_scope_option
+
 DESCRIPTION = """\
 Manage the API keys that clients send as 'Authorization: Bearer <key>'. The database keeps only each key's
 id, name, scopes and SHA-256 hash; 'create' prints the key once and it cannot be shown again. Scopes:
@@ -27,17 +29,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--database-url", help="database to act on (default: LUBMON_DATABASE_URL)")
+    add_database_url_option(parser)
     actions = parser.add_subparsers(dest="keys_command", metavar="ACTION", required=True)
     create = actions.add_parser("create", help="make a new key and print it once")
     create.add_argument("--name", required=True, help="who or what uses the key, e.g. 'gateway hall 3'")
-    create.add_argument(
-        "--scope",
-        action="append",
-        required=True,
-        choices=["ingest", "read", "metrics", "admin"],
-        help="a scope of the key; repeat for several",
-    )
+    add_scope_option(create)
     create.set_defaults(handler=run)
     actions.add_parser("list", help="list the keys (never the secrets)").set_defaults(handler=run)
     revoke = actions.add_parser("revoke", help="revoke a key by its id")

@@ -66,6 +66,18 @@ def test_parser_building_imports_nothing_heavy() -> None:
     assert result.stdout.strip() == ""
 
 
+def test_the_key_commands_offer_exactly_the_services_scopes(capsys: pytest.CaptureFixture[str]) -> None:
+    from service.cli._options import KEY_SCOPES
+    from service.security import SCOPES
+
+    assert KEY_SCOPES == SCOPES
+    for command in (["keys", "create", "--name", "n"], ["keyfile", "--key-file", "k", "--name", "n"]):
+        with pytest.raises(SystemExit) as exit_info:
+            main([*command, "--scope", "write"])
+        assert exit_info.value.code == 2
+        assert "(choose from 'ingest', 'read', 'metrics', 'admin')" in capsys.readouterr().err
+
+
 @pytest.mark.timeout(30)  # if the refusal failed, uvicorn would start serving and block here
 def test_serve_refuses_a_non_loopback_bind_without_keys(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["serve", "--host", "0.0.0.0"]) == 2
