@@ -24,11 +24,14 @@ Helpers
     unreachable without touching the shared server.
     ``lubmon_wheel``: lubmon's wheel, built from this checkout once per run for the tests that check what
     a non-editable install carries.
+    ``helper_module``: loads a helper module of the tests (``helper_module("ui/cdp.py")``) by its path.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
+import importlib.util
 import os
 import secrets
 import shutil
@@ -40,6 +43,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 
 import psycopg
 import pytest
@@ -331,6 +335,32 @@ def tcp_proxy() -> Iterator[Callable[[str, int], TcpProxy]]:
     yield start
     for proxy in proxies:
         proxy.cut()
+
+
+TESTS = Path(__file__).resolve().parent
+
+
+@functools.cache
+def _load_test_helper(relative: str) -> ModuleType:
+    path = TESTS / relative
+    name = "lubmon_tests_" + relative.removesuffix(".py").replace("/", "_")
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None, path
+    assert spec.loader is not None, path
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # registered first: dataclasses look their module up while the class is made
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="session")
+def helper_module() -> Callable[[str], ModuleType]:
+    """``helper_module("ui/live_server.py")``: a helper module of the tests, by its path below tests/.
+
+    The tests are not a package (pytest's importlib mode), so the helpers beside them are loaded by path,
+    each once per run: every directory that asks for one gets the same module.
+    """
+    return _load_test_helper
 
 
 @pytest.fixture(scope="session")

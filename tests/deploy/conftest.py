@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shutil
-import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -18,20 +16,6 @@ REPO = Path(__file__).resolve().parents[2]
 DEPLOY = REPO / "deploy"
 
 
-def load_helper(name: str) -> ModuleType:
-    """A helper module beside this file (tests are not a package, so it is loaded by path)."""
-    spec = importlib.util.spec_from_file_location(
-        f"lubmon_deploy_{name}", Path(__file__).with_name(f"{name}.py")
-    )
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    # Registered first: dataclasses look their module up while the class is made.
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
 def require_tool(name: str) -> str:
     """The path of a system tool that scripts/install-system-deps.sh installs; fails if it is missing."""
     path = shutil.which(name)
@@ -41,21 +25,21 @@ def require_tool(name: str) -> str:
 
 
 @pytest.fixture(scope="session")
-def promql() -> ModuleType:
+def promql(helper_module: Callable[[str], ModuleType]) -> ModuleType:
     """The PromQL name reader (promql.py)."""
-    return load_helper("promql")
+    return helper_module("deploy/promql.py")
 
 
 @pytest.fixture(scope="session")
-def live() -> ModuleType:
+def live(helper_module: Callable[[str], ModuleType]) -> ModuleType:
     """The entrypoint runner (live.py)."""
-    return load_helper("live")
+    return helper_module("deploy/live.py")
 
 
 @pytest.fixture(scope="session")
-def processes() -> ModuleType:
+def processes(helper_module: Callable[[str], ModuleType]) -> ModuleType:
     """Process helpers for the receiver and Alertmanager (processes.py)."""
-    return load_helper("processes")
+    return helper_module("deploy/processes.py")
 
 
 @pytest.fixture

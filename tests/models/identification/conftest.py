@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
+from collections.abc import Callable
 from types import ModuleType
 from typing import Any
 
@@ -13,28 +12,16 @@ from models.identification import Calibration, build_calibration
 from models.identification.tables import labelled_samples_from_columns
 
 
-def load_helper(name: str) -> ModuleType:
-    """A helper module beside this file (tests are not a package, so it is loaded by path)."""
-    spec = importlib.util.spec_from_file_location(
-        f"lubmon_test_{name}", Path(__file__).with_name(f"{name}.py")
-    )
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="session")
-def syn() -> ModuleType:
+def syn(helper_module: Callable[[str], ModuleType]) -> ModuleType:
     """The synthetic trajectory generator (synthetic.py)."""
-    return load_helper("synthetic")
+    return helper_module("models/identification/synthetic.py")
 
 
 @pytest.fixture(scope="session")
-def ref() -> ModuleType:
+def ref(helper_module: Callable[[str], ModuleType]) -> ModuleType:
     """The independent reference implementations (reference.py)."""
-    return load_helper("reference")
+    return helper_module("models/identification/reference.py")
 
 
 @pytest.fixture(scope="session")
