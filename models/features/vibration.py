@@ -16,7 +16,8 @@ CRFA. Every choice that changes a stored CRFA is in :class:`VibrationSettings`, 
    2 bins from 4 s on). The mean of the log of a Welch estimate is biased by psi(nu/2) - ln(nu/2)
    (-0.108 for the nu = 9.5 of a 1 s window); it is removed, nu from the segment count and overlap.
    Knots, design matrix and the factored normal matrix are cached per settings, sample rate and
-   window length, so a reading costs one banded solve.
+   window length (:mod:`models.features.welch`, with the Welch estimate of step 1), so a reading costs
+   one banded solve (:mod:`models.features.spline`).
 3. **Peak refinement.** Around the highest point the spline is refitted on uniform knots whose
    spacing is half the peak's half-power width (at least 2 bins), iterated from a coarse start
    (2 % of f) until the width settles. The width is measured on fits no finer than the noise
@@ -44,27 +45,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
-import scipy.fft
-import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import BSpline
-from scipy.linalg import cho_solve_banded, cholesky_banded
-from scipy.special import digamma, polygamma
+from scipy.linalg import cho_solve_banded
 
 from models.exceptions import ModelInputError
+from models.features.spline import DEGREE, SplineFit, evaluate_spline, lsq_quintic
+from models.features.welch import SpectrumPlan, spectrum_plan, spline_basis, welch_density
 
 #: Standard gravity, for windows in g [m/s^2].
 STANDARD_GRAVITY_M_S2 = 9.80665
 #: Accepted units of the window and their factor to m/s^2.
 UNIT_FACTORS = {"g": STANDARD_GRAVITY_M_S2, "m/s2": 1.0, "m/s^2": 1.0}
-_K = 5  # quintic
 _DB_PER_NEPER = 10.0 / math.log(10.0)
-#: Variance of a quintic LSQ spline with uniform knots h bins apart, fitted to a Welch-Hann log PSD,
-#: is about this times the per-bin variance over h (measured on white noise, h >= 8 bins).
-_QUINTIC_NOISE_GAIN = 1.9
 
 
 @dataclass(frozen=True)
@@ -224,160 +219,11 @@ class VibrationFeatures:
     psd: NDArray[np.float64]
 
 
-@dataclass(frozen=True, eq=False)
-class _Fit:
-    knots: NDArray[np.float64]
-    coef: NDArray[np.float64]
-    values: NDArray[np.float64]
-
-
-def _normal_equations(
-    rows: NDArray[np.float64], first: NDArray[np.intp], y: NDArray[np.float64] | None, n_coef: int
-) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-    """Banded B^T B (upper form for cholesky_banded) and B^T y from the 6 nonzeros of each row."""
-    ab = np.zeros((_K + 1, n_coef))
-    for d in range(_K + 1):
-        band = np.zeros(n_coef)
-        for a in range(_K + 1 - d):
-            band += np.bincount(first + a, rows[:, a] * rows[:, a + d], minlength=n_coef)
-        ab[_K - d, d:] = band[: n_coef - d]
-    rhs = None
-    if y is not None:
-        index = (first[:, None] + np.arange(_K + 1)).ravel()
-        rhs = np.asarray(np.bincount(index, (rows * y[:, None]).ravel(), n_coef), dtype=float)
-    return ab, rhs
-
-
-def _design(
-    x: NDArray[np.float64], knots: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
-    matrix = BSpline.design_matrix(x, knots, _K)
-    return matrix.data.reshape(-1, _K + 1), matrix.indices[:: _K + 1].astype(np.intp)
-
-
-def _evaluate(
-    rows: NDArray[np.float64], first: NDArray[np.intp], coef: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    return np.asarray(np.einsum("ij,ij->i", rows, coef[first[:, None] + np.arange(_K + 1)]), dtype=float)
-
-
-def _lsq_quintic(x: NDArray[np.float64], y: NDArray[np.float64], interior: NDArray[np.float64]) -> _Fit:
-    """Quintic least-squares spline through (x, y) with clamped ends and the given interior knots."""
-    knots = np.concatenate([np.full(_K + 1, x[0]), interior, np.full(_K + 1, x[-1])])
-    rows, first = _design(x, knots)
-    n_coef = knots.size - _K - 1
-    ab, rhs = _normal_equations(rows, first, y, n_coef)
-    coef = cho_solve_banded((cholesky_banded(ab), False), rhs)
-    return _Fit(knots, coef, _evaluate(rows, first, coef))
-
-
-@dataclass(frozen=True, eq=False)
-class _Plan:
-    """Everything about the spectrum that depends only on the settings and the sample rate."""
-
-    nperseg: int
-    noverlap: int
-    window: NDArray[np.float64]
-    df: float
-    fit: slice
-    x: NDArray[np.float64]
-    band: tuple[int, int]  # first and last index into x of the search band
-    overlap_correlation: tuple[float, ...]
-
-
-@lru_cache(maxsize=32)
-def _plan(settings: VibrationSettings, fs: float) -> _Plan:
-    nperseg = scipy.fft.next_fast_len(math.ceil(fs / settings.frequency_resolution_hz - 1e-9), real=True)
-    noverlap = round(settings.overlap_fraction * nperseg)
-    try:
-        window = np.asarray(scipy.signal.get_window(settings.window, nperseg), dtype=float)
-    except ValueError as exc:
-        raise ModelInputError(f"unknown window {settings.window!r}: {exc}") from exc
-    df = fs / nperseg
-    high = settings.band_high_fraction * fs
-    if settings.band_high_hz is not None:
-        high = min(high, settings.band_high_hz)
-    if high - settings.band_low_hz < 20 * df:
-        raise ModelInputError(
-            f"sample rate {fs} Hz leaves no CRF band: {settings.band_low_hz} Hz to {high:.1f} Hz "
-            f"is less than 20 bins of {df:.3f} Hz"
-        )
-    margin = 10  # bins beyond the band so that the spline's clamped ends stay out of it
-    lo = max(1, math.floor(settings.band_low_hz / df) - margin)
-    hi = min(nperseg // 2 - 1, math.ceil(high / df) + margin)
-    x = np.arange(lo, hi + 1) * df
-    band = (int(np.searchsorted(x, settings.band_low_hz)), int(np.searchsorted(x, high, side="right")) - 1)
-    step = nperseg - noverlap
-    power = float(window @ window)
-    corr = tuple(
-        float((window[: nperseg - j * step] @ window[j * step :]) / power) ** 2
-        for j in range(1, math.ceil(nperseg / step))
-    )
-    return _Plan(nperseg, noverlap, window, df, slice(lo, hi + 1), x, band, corr)
-
-
-@dataclass(frozen=True, eq=False)
-class _Basis:
-    """The global spline of a window length: Welch statistics, knots and the factored normal matrix."""
-
-    log_bias: float
-    noise_spacing: float
-    knots: NDArray[np.float64]
-    rows: NDArray[np.float64]
-    first: NDArray[np.intp]
-    cholesky: NDArray[np.float64]
-
-
-@lru_cache(maxsize=32)
-def _basis(settings: VibrationSettings, fs: float, n_samples: int) -> _Basis:
-    plan = _plan(settings, fs)
-    # Degrees of freedom of the Welch average (Welch 1967) and the bias of the mean of its log.
-    k = 1 + (n_samples - plan.nperseg) // (plan.nperseg - plan.noverlap)
-    overlap = sum((1.0 - (j + 1) / k) * c for j, c in enumerate(plan.overlap_correlation[: k - 1]))
-    nu = 2.0 * k / (1.0 + 2.0 * overlap)
-    log_bias = float(digamma(nu / 2.0) - math.log(nu / 2.0))
-    # Smallest knot spacing at which a 3 dB drop stands `width_noise_sigmas` above the fit's noise.
-    noise_var = _QUINTIC_NOISE_GAIN * float(polygamma(1, nu / 2.0))
-    noise_spacing = noise_var * (settings.width_noise_sigmas / math.log(2.0)) ** 2 * plan.df
-    # Constant-Q knots: spacing max(a bins, q f, noise spacing), walked up from the lowest frequency.
-    x = plan.x
-    min_step = max(settings.knot_spacing_bins * plan.df, noise_spacing)
-    interior = []
-    pos = x[0]
-    while True:
-        pos += max(min_step, settings.knot_spacing_fraction * pos)
-        if pos >= x[-1] - 0.5 * min_step:
-            break
-        interior.append(pos)
-    knots = np.concatenate([np.full(_K + 1, x[0]), interior, np.full(_K + 1, x[-1])])
-    rows, first = _design(x, knots)
-    ab, _ = _normal_equations(rows, first, None, knots.size - _K - 1)
-    return _Basis(log_bias, noise_spacing, knots, rows, first, cholesky_banded(ab))
-
-
-def _welch(x: NDArray[np.float64], plan: _Plan, fs: float) -> NDArray[np.float64]:
-    """One-sided Welch density [(unit)^2/Hz]: mean-removed, windowed segments, averaged |FFT|^2.
-
-    The same estimate as ``scipy.signal.welch(x, fs, window, nperseg, noverlap, detrend="constant")``
-    (tested to 1e-12), in a few vectorised steps: scipy's general implementation costs ~4x more.
-    """
-    step = plan.nperseg - plan.noverlap
-    frames = np.lib.stride_tricks.sliding_window_view(x, plan.nperseg)[::step]
-    spectrum = scipy.fft.rfft((frames - frames.mean(axis=1, keepdims=True)) * plan.window, axis=1)
-    density = np.mean(spectrum.real**2 + spectrum.imag**2, axis=0) * (
-        2.0 / (fs * float(plan.window @ plan.window))
-    )
-    density[0] /= 2.0  # DC, and Nyquist for an even segment, appear once in a one-sided spectrum
-    if plan.nperseg % 2 == 0:
-        density[-1] /= 2.0
-    return np.asarray(density, dtype=float)
-
-
 def minimum_window_samples(
     sample_rate_hz: float, settings: VibrationSettings = DEFAULT_VIBRATION_SETTINGS
 ) -> int:
     """Fewest samples a window needs at this sample rate for ``settings.min_segments`` segments."""
-    plan = _plan(settings, _sample_rate(sample_rate_hz))
+    plan = spectrum_plan(settings, _sample_rate(sample_rate_hz))
     return plan.nperseg + (settings.min_segments - 1) * (plan.nperseg - plan.noverlap)
 
 
@@ -450,23 +296,23 @@ def _half_power_width(values: NDArray[np.float64], j: int, df: float) -> float |
 
 
 def _local_fit(
-    plan: _Plan, y: NDArray[np.float64], centre: float, half_span: float, spacing: float
-) -> tuple[_Fit, NDArray[np.intp], int]:
+    plan: SpectrumPlan, y: NDArray[np.float64], centre: float, half_span: float, spacing: float
+) -> tuple[SplineFit, NDArray[np.intp], int]:
     """Quintic fit on uniform knots over centre +- half_span; index of its maximum inside the band."""
     x = plan.x
     i0 = int(np.searchsorted(x, centre - half_span))
     i1 = int(np.searchsorted(x, centre + half_span, side="right"))
     idx = np.arange(i0, i1)
     n_intervals = max(1, round((x[i1 - 1] - x[i0]) / spacing))
-    fit = _lsq_quintic(x[idx], y[idx], np.linspace(x[i0], x[i1 - 1], n_intervals + 1)[1:-1])
+    fit = lsq_quintic(x[idx], y[idx], np.linspace(x[i0], x[i1 - 1], n_intervals + 1)[1:-1])
     inside = (idx >= plan.band[0]) & (idx <= plan.band[1])
     j = int(np.flatnonzero(inside)[np.argmax(fit.values[inside])])
     return fit, idx, j
 
 
 def _refine_peak(
-    plan: _Plan, y: NDArray[np.float64], start: int, noise_spacing: float, settings: VibrationSettings
-) -> tuple[_Fit, NDArray[np.intp], int, float, int, bool]:
+    plan: SpectrumPlan, y: NDArray[np.float64], start: int, noise_spacing: float, settings: VibrationSettings
+) -> tuple[SplineFit, NDArray[np.intp], int, float, int, bool]:
     """Local refits around the peak with knots tied to its half-power width (step 3 of the chain).
 
     The width is measured on fits whose knots are at least ``noise_spacing`` apart, so that noise
@@ -534,7 +380,7 @@ def vibration_features(
     """
     x = _validated_window(samples, unit)
     fs = _sample_rate(sample_rate_hz)
-    plan = _plan(settings, fs)
+    plan = spectrum_plan(settings, fs)
     needed = plan.nperseg + (settings.min_segments - 1) * (plan.nperseg - plan.noverlap)
     if x.size < needed:
         raise ModelInputError(
@@ -542,18 +388,18 @@ def vibration_features(
             f"{fs:g} Hz ({settings.min_segments} segments of {plan.nperseg})"
         )
     flags = _quality_flags(x, settings)
-    raw = _welch(x, plan, fs)
+    raw = welch_density(x, plan, fs)
     p = raw[plan.fit]
     p = np.maximum(p, 1e-30 * float(p.max()))
-    basis = _basis(settings, fs, x.size)
+    basis = spline_basis(settings, fs, x.size)
     y = np.log(p) - basis.log_bias
     rhs = np.bincount(
-        (basis.first[:, None] + np.arange(_K + 1)).ravel(),
+        (basis.first[:, None] + np.arange(DEGREE + 1)).ravel(),
         (basis.rows * y[:, None]).ravel(),
         minlength=basis.cholesky.shape[1],
     )
     coef = cho_solve_banded((basis.cholesky, False), rhs)
-    smooth = _evaluate(basis.rows, basis.first, coef)
+    smooth = evaluate_spline(basis.rows, basis.first, coef)
 
     lo_band, hi_band = plan.band
     start = lo_band + int(np.argmax(smooth[lo_band : hi_band + 1]))
@@ -568,7 +414,7 @@ def vibration_features(
     else:
         offset = 0.0
     crf = float(plan.x[idx[j]] + offset * plan.df)
-    local = BSpline(fit.knots, fit.coef, _K, extrapolate=False)
+    local = BSpline(fit.knots, fit.coef, DEGREE, extrapolate=False)
     log_crfa = float(local(crf))
 
     distance = np.abs(plan.x[lo_band : hi_band + 1] - crf)
@@ -589,7 +435,7 @@ def vibration_features(
 
     freqs = np.geomspace(plan.x[0], plan.x[-1], settings.spectrum_points - 1)
     freqs = np.sort(np.append(freqs, crf))
-    values = BSpline(basis.knots, coef, _K)(freqs)
+    values = BSpline(basis.knots, coef, DEGREE)(freqs)
     region = (freqs >= plan.x[idx[0]]) & (freqs <= plan.x[idx[-1]])
     values[region] = local(freqs[region])
     return VibrationFeatures(

@@ -1,4 +1,5 @@
-"""The chain's own Welch estimate against scipy.signal.welch (an independent implementation)."""
+"""models.features.welch: the chain's own Welch estimate against scipy.signal.welch (an independent
+implementation) and the default plan."""
 
 from __future__ import annotations
 
@@ -6,7 +7,8 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from models.features.vibration import DEFAULT_VIBRATION_SETTINGS, VibrationSettings, _plan, _welch
+from models.features.vibration import DEFAULT_VIBRATION_SETTINGS, VibrationSettings
+from models.features.welch import spectrum_plan, welch_density
 
 
 @pytest.mark.parametrize(
@@ -21,15 +23,15 @@ from models.features.vibration import DEFAULT_VIBRATION_SETTINGS, VibrationSetti
 )
 def test_welch_matches_scipy(fs: float, n_samples: int, resolution: float) -> None:
     settings = VibrationSettings(version="t", frequency_resolution_hz=resolution, band_low_hz=200.0)
-    plan = _plan(settings, fs)
+    plan = spectrum_plan(settings, fs)
     x = np.random.default_rng(1).standard_normal(n_samples) + 0.3  # an offset, removed per segment
     _, expected = scipy.signal.welch(
         x, fs=fs, window=plan.window, nperseg=plan.nperseg, noverlap=plan.noverlap, detrend="constant"
     )
     # Same arithmetic in another order: agreement to round-off.
-    np.testing.assert_allclose(_welch(x, plan, fs), expected, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(welch_density(x, plan, fs), expected, rtol=1e-12, atol=0)
 
 
 def test_default_plan_is_8192_points_at_25k6() -> None:
-    plan = _plan(DEFAULT_VIBRATION_SETTINGS, 25_600.0)
+    plan = spectrum_plan(DEFAULT_VIBRATION_SETTINGS, 25_600.0)
     assert (plan.nperseg, plan.noverlap, plan.df) == (8192, 4096, 3.125)
