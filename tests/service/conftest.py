@@ -50,7 +50,10 @@ def resonance_window(
 
 @dataclass
 class Api:
-    """The test client with one helper per endpoint; every helper returns the raw response."""
+    """The test client with one helper per endpoint; every helper returns the raw response.
+
+    :meth:`problem` checks that a response is a given problem and returns its body.
+    """
 
     client: TestClient
     headers: dict[str, str]
@@ -113,6 +116,14 @@ class Api:
 
     def get(self, path: str, **kwargs: Any) -> Response:
         return self.client.get(path, headers={**self.headers, **kwargs.pop("headers", {})}, **kwargs)
+
+    @staticmethod
+    def problem(response: Response, status: int, slug: str) -> dict[str, Any]:
+        """The body of ``response``, which must have ``status`` and the problem type ``slug``."""
+        assert response.status_code == status, response.text
+        body = response.json()
+        assert body["type"] == f"/problems/{slug}", body
+        return dict(body)
 
 
 @pytest.fixture

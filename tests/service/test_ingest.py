@@ -21,13 +21,6 @@ from service.settings import Settings
 FULL_FILM = {"measured_at": "2025-06-01T00:00:00Z", "thickness_m": 9e-7}
 
 
-def problem(response: Any, status: int, slug: str) -> dict[str, Any]:
-    assert response.status_code == status, response.text
-    body = response.json()
-    assert body["type"] == f"/problems/{slug}", body
-    return dict(body)
-
-
 def indicators_at(k: int, **extra: Any) -> dict[str, Any]:
     """An indicators reading k * 300 s after the base time, drifting through the calibration ranges."""
     x = k / 30.0
@@ -53,9 +46,9 @@ def test_assets_are_created_listed_read_and_refused_twice(api: Any) -> None:
         1,
     )
     assert asset.roughness_max_age_s == Settings().default_roughness_max_age_s
-    problem(api.create_asset("pump-1"), 409, "asset-exists")
-    problem(api.create_asset("pump-2", calibration="nope"), 404, "calibration-not-found")
-    problem(api.create_asset("has space"), 422, "validation-error")
+    api.problem(api.create_asset("pump-1"), 409, "asset-exists")
+    api.problem(api.create_asset("pump-2", calibration="nope"), 404, "calibration-not-found")
+    api.problem(api.create_asset("has space"), 422, "validation-error")
     api.create_asset("pump-0")
     listed = api.get("/v1/assets", params={"limit": 1}).json()
     assert [a["asset_id"] for a in listed["items"]] == ["pump-0"]
@@ -64,7 +57,7 @@ def test_assets_are_created_listed_read_and_refused_twice(api: Any) -> None:
         == "pump-1"
     )
     assert api.get("/v1/assets/pump-1").json() == created.json()
-    problem(api.get("/v1/assets/nope"), 404, "asset-not-found")
+    api.problem(api.get("/v1/assets/nope"), 404, "asset-not-found")
 
 
 def test_film_from_reflection_matches_the_spring_model_closed_form(api: Any) -> None:
@@ -180,7 +173,7 @@ def test_a_window_is_the_same_reading_as_json_or_float64_binary(
 
 def test_the_spectrum_and_stage_of_the_latest_window(api: Any, make_window: Callable[..., Any]) -> None:
     api.create_asset("p")
-    problem(api.get("/v1/assets/p/spectrum"), 404, "not-found")
+    api.problem(api.get("/v1/assets/p/spectrum"), 404, "not-found")
     assert StageOut.model_validate(api.get("/v1/assets/p/stage").json()).assessment is None
     api.window("p", make_window(f0_hz=3000.0), "2025-06-01T00:10:00Z", reading_id="late-but-latest")
     api.window("p", make_window(f0_hz=2600.0), "2025-06-01T00:00:00Z", reading_id="earlier")  # late
@@ -195,7 +188,7 @@ def test_the_spectrum_and_stage_of_the_latest_window(api: Any, make_window: Call
     stage = StageOut.model_validate(api.get("/v1/assets/p/stage").json())
     assert stage.assessment is not None
     assert (stage.assessment.reading_id, stage.assessment.sequence) == ("late-but-latest", 2)
-    problem(api.get("/v1/assets/nope/stage"), 404, "asset-not-found")
+    api.problem(api.get("/v1/assets/nope/stage"), 404, "asset-not-found")
 
 
 def test_history_pages_by_cursor_filters_by_time_and_streams_csv(api: Any) -> None:
@@ -212,9 +205,9 @@ def test_history_pages_by_cursor_filters_by_time_and_streams_csv(api: Any) -> No
     assert times[0] == "2025-06-01T00:20:00Z"
     assert all("2025-06-01T00:20:00Z" <= t < "2025-06-01T01:00:00Z" for t in times)
     assert len(window) == 8 + 1  # 00:20 ... 00:55 and the event at 00:30
-    problem(api.history("p", cursor="garbage"), 422, "validation-error")
-    problem(api.history("p", since="yesterday"), 422, "validation-error")
-    problem(api.history("p", limit=100_000), 422, "validation-error")
+    api.problem(api.history("p", cursor="garbage"), 422, "validation-error")
+    api.problem(api.history("p", since="yesterday"), 422, "validation-error")
+    api.problem(api.history("p", limit=100_000), 422, "validation-error")
     csv_response = api.get("/v1/assets/p/history", headers={"accept": "text/csv"})
     assert csv_response.headers["content-type"].startswith("text/csv")
     lines = csv_response.text.splitlines()
@@ -233,21 +226,21 @@ def test_calibrations_are_validated_immutable_and_listed(api: Any) -> None:
     other = json.loads(
         calibration_to_json(with_prior(load_default_calibration(), mean_dwell_s=(3600.0, 7200.0)))
     )
-    problem(api.client.put("/v1/calibrations/default", json=other), 409, "calibration-exists")
+    api.problem(api.client.put("/v1/calibrations/default", json=other), 409, "calibration-exists")
     created = api.client.put("/v1/calibrations/fast-prior", json=other)
     assert created.status_code == 201, created.text
     assert CalibrationSummary.model_validate(created.json()).calibration_id != shipped["calibration_id"]
     assert api.client.put("/v1/calibrations/fast-prior", json=other).status_code == 200
-    problem(api.client.put("/v1/calibrations/fast-prior", json=shipped), 409, "calibration-exists")
+    api.problem(api.client.put("/v1/calibrations/fast-prior", json=shipped), 409, "calibration-exists")
     broken = {**other, "normalisation": {**other["normalisation"], "margin": -1}}
-    detail = problem(api.client.put("/v1/calibrations/broken", json=broken), 422, "invalid-calibration")[
+    detail = api.problem(api.client.put("/v1/calibrations/broken", json=broken), 422, "invalid-calibration")[
         "detail"
     ]
     assert "normalisation.margin" in detail
     assert [c["name"] for c in api.get("/v1/calibrations").json()["items"]] == ["default", "fast-prior"]
     read = CalibrationOut.model_validate(api.get("/v1/calibrations/fast-prior").json())
     assert read.artifact == other
-    problem(api.get("/v1/calibrations/nope"), 404, "calibration-not-found")
+    api.problem(api.get("/v1/calibrations/nope"), 404, "calibration-not-found")
     api.create_asset("q")
     quiet = api.client.patch("/v1/assets/q", json={"calibration": "fast-prior"}).json()
     assert (quiet["asset"]["calibration"], quiet["event"]) == ("fast-prior", None)  # nothing assessed yet
@@ -265,7 +258,7 @@ def test_exact_repeats_return_the_original_and_another_body_conflicts(api: Any, 
     assert again.status_code == 200
     assert again.json() == first.json()  # received_at included: the original answer, byte for byte
     before = dump_tables()
-    body = problem(api.indicators("p", indicators_at(1, crfa=0.3)), 409, "idempotency-conflict")
+    body = api.problem(api.indicators("p", indicators_at(1, crfa=0.3)), 409, "idempotency-conflict")
     assert "'ind-0001'" in body["detail"]
     assert dump_tables() == before
     # Without a reading_id the id comes from the content: an identical repeat is still recognised.
@@ -291,11 +284,11 @@ def test_a_batch_is_applied_in_order_and_atomically(api: Any, dump_tables: Any) 
     before = dump_tables()
     # One bad item (a film thickness outside the plausible range is a model input error) refuses all.
     bad = api.film("p", [FULL_FILM, {"measured_at": "2025-06-01T00:00:01Z", "thickness_m": 0.5}])
-    assert "item 1: " in problem(bad, 422, "model-input-error")["detail"]
+    assert "item 1: " in api.problem(bad, 422, "model-input-error")["detail"]
     invalid_item = api.indicators("p", [indicators_at(5), {"measured_at": "2025-06-01T00:00:00Z"}])
-    assert problem(invalid_item, 422, "validation-error")["errors"][0]["loc"] == ["body", 1]
+    assert api.problem(invalid_item, 422, "validation-error")["errors"][0]["loc"] == ["body", 1]
     twice = api.indicators("p", [indicators_at(6), indicators_at(6, crfa=0.2)])
-    assert "item 1: " in problem(twice, 409, "idempotency-conflict")["detail"]
+    assert "item 1: " in api.problem(twice, 409, "idempotency-conflict")["detail"]
     assert dump_tables() == before
 
 
@@ -332,7 +325,7 @@ def test_maintenance_resets_the_state_and_shows_in_the_history(api: Any) -> None
     assert event.status_code == 201, event.text
     assert EventOut.model_validate(event.json()).details == {"action": "relubrication", "note": None}
     assert api.event("p", relube).status_code == 200
-    problem(api.event("p", {**relube, "action": "oil_change"}), 409, "idempotency-conflict")
+    api.problem(api.event("p", {**relube, "action": "oil_change"}), 409, "idempotency-conflict")
     after = api.indicators("p", indicators_at(6))
     # The first observation after the reset: the CRITIC window (4) starts again.
     assert after.json()["assessment"]["status"] == "warming_up"
@@ -361,7 +354,7 @@ def test_changing_the_configuration_records_an_event_and_starts_a_new_state(api:
     assert update.event is not None
     assert update.event.details["from"]["method"] == "default"
     assert update.event.details["to"]["method"] == "paper"
-    problem(
+    api.problem(
         api.client.patch("/v1/assets/p", json={"method": "default", "expected_version": 2}),
         409,
         "version-conflict",

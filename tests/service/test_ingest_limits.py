@@ -23,13 +23,6 @@ def app_settings(migrated_database_url: str, tmp_path: Path) -> Settings:
     )
 
 
-def problem(response: Any, status: int, slug: str) -> dict[str, Any]:
-    assert response.status_code == status, response.text
-    body = response.json()
-    assert body["type"] == f"/problems/{slug}", body
-    return dict(body)
-
-
 def reading(minute: int, **extra: Any) -> dict[str, Any]:
     return {
         "reading_id": f"r{minute:03d}",
@@ -49,16 +42,16 @@ def test_readings_too_late_or_in_the_future_are_refused_and_change_nothing(
     for minute in range(0, 150, 15):
         api.indicators("p", reading(minute))  # every 15 min up to 2:15
     before = dump_tables()
-    behind = problem(api.indicators("p", reading(5)), 409, "reading-too-late")  # 2 h 10 min behind
+    behind = api.problem(api.indicators("p", reading(5)), 409, "reading-too-late")  # 2 h 10 min behind
     assert "at most 3600 s" in behind["detail"]
-    many = problem(api.indicators("p", reading(80)), 409, "reading-too-late")  # 90, 105, 120 and 135
+    many = api.problem(api.indicators("p", reading(80)), 409, "reading-too-late")  # 90, 105, 120 and 135
     assert "would recompute 4 stored assessments" in many["detail"]
-    future = problem(
+    future = api.problem(
         api.indicators("p", reading(200, measured_at="2999-01-01T00:00:00Z")), 422, "reading-in-future"
     )
     assert "2999-01-01T00:00:00Z" in future["detail"]
     late_event = api.event("p", {"occurred_at": "2025-06-01T00:20:00Z", "action": "relubrication"})
-    problem(late_event, 409, "reading-too-late")
+    api.problem(late_event, 409, "reading-too-late")
     assert dump_tables() == before
     assert api.indicators("p", reading(110)).json()["recomputed_assessments"] == 2  # within both limits
 
