@@ -4,8 +4,8 @@ Timing (default): the whole chain on a 25,600-sample window at 25.6 kHz against 
 ``scipy.signal.welch`` call on the same window, both timed in this one run (best of several repeats,
 since the 2-core machine is shared). The ratio target is at most 3; the main comparison uses the
 chain's own segment length (8192, Hann, 50 %), with 4096 points and scipy's default arguments beside
-it. The chain computes the same Welch estimate itself, vectorised (tests/models/features/
-test_vibration_welch.py checks it against scipy to 1e-12).
+it. The chain computes the same Welch estimate itself, vectorised (models.features.welch;
+tests/models/features/test_welch.py checks it against scipy to 1e-12).
 
 ``--accuracy``: the CRF error and CRFA bias against closed-form spectra, printed as the markdown
 tables of docs/science/vibration.md. The signals are the exact (frequency-domain) solution of the
