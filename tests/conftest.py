@@ -22,20 +22,28 @@ PostgreSQL
 Helpers
     ``tcp_proxy``: a factory of loopback TCP forwarders that a test can cut and restore, to make a database
     unreachable without touching the shared server.
+    ``lubmon_wheel``: lubmon's wheel, built from this checkout once per run for the tests that check what
+    a non-editable install carries.
+    ``helper_module``: loads a helper module of the tests (``helper_module("ui/cdp.py")``) by its path.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
+import importlib.util
 import os
 import secrets
 import shutil
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 
 import psycopg
 import pytest
@@ -333,6 +341,63 @@ def tcp_proxy() -> Iterator[Callable[[str, int], TcpProxy]]:
     yield start
     for proxy in proxies:
         proxy.cut()
+
+
+TESTS = Path(__file__).resolve().parent
+
+
+@functools.cache
+def _load_test_helper(relative: str) -> ModuleType:
+    path = TESTS / relative
+    name = "lubmon_tests_" + relative.removesuffix(".py").replace("/", "_")
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None, path
+    assert spec.loader is not None, path
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # registered first: dataclasses look their module up while the class is made
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="session")
+def helper_module() -> Callable[[str], ModuleType]:
+    """``helper_module("ui/live_server.py")``: a helper module of the tests, by its path below tests/.
+
+    The tests are not a package (pytest's importlib mode), so the helpers beside them are loaded by path,
+    each once per run: every directory that asks for one gets the same module.
+    """
+    return _load_test_helper
+
+
+@pytest.fixture(scope="session")
+def lubmon_wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """lubmon's wheel, built once per run from this checkout (``pip wheel --no-deps --no-build-isolation``).
+
+    The build takes up to a minute on a busy machine; it counts against the first test that asks for it
+    (such tests carry ``slow`` and a timeout that allows for it). Tests must not change the file.
+    """
+    out = tmp_path_factory.mktemp("wheel")
+    root = Path(__file__).resolve().parents[1]
+    build = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            str(out),
+            str(root),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+    assert build.returncode == 0, build.stderr
+    (wheel,) = out.glob("lubmon-*.whl")
+    return wheel
 
 
 # --- reporting: show that the PostgreSQL tests ran, and never let them skip silently under CI ---------
