@@ -22,6 +22,8 @@ PostgreSQL
 Helpers
     ``tcp_proxy``: a factory of loopback TCP forwarders that a test can cut and restore, to make a database
     unreachable without touching the shared server.
+    ``fuzz_report``: where fuzzing tests count the cases they ran; the terminal summary reports the counts
+    under "Fuzzing".
 """
 
 from __future__ import annotations
@@ -329,6 +331,37 @@ def tcp_proxy() -> Iterator[Callable[[str, int], TcpProxy]]:
         proxy.cut()
 
 
+@dataclass
+class FuzzReport:
+    """Cases run by each fuzzer in this session per target (an API operation, a feature function), and
+    how many of them failed (a failing case is counted again each time Hypothesis replays or shrinks it)."""
+
+    counts: dict[str, dict[str, int]] = field(default_factory=dict)
+    failures: dict[str, int] = field(default_factory=dict)
+
+    def count(self, fuzzer: str, target: str, *, failed: bool = False) -> None:
+        targets = self.counts.setdefault(fuzzer, {})
+        targets[target] = targets.get(target, 0) + 1
+        self.failures[fuzzer] = self.failures.get(fuzzer, 0) + int(failed)
+
+    def lines(self) -> list[str]:
+        return [
+            f"{fuzzer}: {sum(targets.values())} cases over {len(targets)} targets, "
+            f"{self.failures.get(fuzzer, 0)} failed "
+            f"(fewest: {min(targets.values())} for {min(targets, key=targets.__getitem__)})"
+            for fuzzer, targets in sorted(self.counts.items())
+        ]
+
+
+_fuzz_report = FuzzReport()
+
+
+@pytest.fixture(scope="session")
+def fuzz_report() -> FuzzReport:
+    """This run's :class:`FuzzReport`; what tests count in it is printed in the terminal summary."""
+    return _fuzz_report
+
+
 # --- reporting: show that the PostgreSQL tests ran, and never let them skip silently under CI ---------
 
 _postgres_counts: dict[str, int] = {"passed": 0, "failed": 0, "skipped": 0}
@@ -336,6 +369,8 @@ _postgres_counts: dict[str, int] = {"passed": 0, "failed": 0, "skipped": 0}
 
 def pytest_configure(config: pytest.Config) -> None:
     _postgres_counts.update(passed=0, failed=0, skipped=0)
+    _fuzz_report.counts.clear()
+    _fuzz_report.failures.clear()
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
@@ -375,3 +410,7 @@ def pytest_terminal_summary(
         terminalreporter.write_line(
             "CI=true: skipped PostgreSQL tests count as a failure of the run", red=True
         )
+    if _fuzz_report.counts:
+        terminalreporter.section("Fuzzing")
+        for line in _fuzz_report.lines():
+            terminalreporter.write_line(line)

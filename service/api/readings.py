@@ -86,20 +86,26 @@ _READING_RESPONSES: dict[int | str, dict[str, Any]] = {
     200: {"model": ReadingResult, "description": "An exact repeat: the original result, nothing stored."},
     **problem_responses(401, 403, 404, 409, 413, 415, 422, 503),
 }
+_ONE_OR_BATCH = {
+    JSON_MEDIA_TYPE: {
+        "schema": {
+            "oneOf": [
+                {"$ref": "#/components/schemas/ReadingResult"},
+                {"$ref": "#/components/schemas/BatchResult"},
+            ]
+        }
+    }
+}
 _BATCH_RESPONSES: dict[int | str, dict[str, Any]] = {
     **_READING_RESPONSES,
     201: {
         "description": "Stored: a ReadingResult, or for a JSON array a BatchResult (one result per item).",
-        "content": {
-            JSON_MEDIA_TYPE: {
-                "schema": {
-                    "oneOf": [
-                        {"$ref": "#/components/schemas/ReadingResult"},
-                        {"$ref": "#/components/schemas/BatchResult"},
-                    ]
-                }
-            }
-        },
+        "content": _ONE_OR_BATCH,
+    },
+    200: {
+        "description": "An exact repeat, nothing stored: the original ReadingResult, or for a JSON array "
+        "a BatchResult.",
+        "content": _ONE_OR_BATCH,
     },
 }
 # The batch responses' schema refers to BatchResult, which no route names as its response model.
