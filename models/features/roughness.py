@@ -51,6 +51,14 @@ MIN_PROFILE_POINTS = 16
 MIN_MAP_POINTS_PER_AXIS = 5
 #: Highest polynomial degree accepted for form removal.
 MAX_FORM_DEGREE = 10
+#: Accepted measurement scales [m]: heights at most MAX_ABS_HEIGHT_M (form and offset included) varying
+#: by at least MIN_HEIGHT_SPREAD_M, on spacings from MIN_SPACING_M to MAX_SPACING_M. Far beyond any
+#: profilometer either way; outside them the slopes, curvatures and moments overflow or underflow double
+#: precision.
+MAX_ABS_HEIGHT_M = 1e3
+MIN_HEIGHT_SPREAD_M = 1e-15
+MIN_SPACING_M = 1e-12
+MAX_SPACING_M = 1.0
 #: ISO 4288 Table 1: (largest Ra [m], cut-off [m]) for non-periodic profiles.
 ISO4288_CUTOFFS: tuple[tuple[float, float], ...] = (
     (0.02e-6, 0.08e-3),
@@ -366,6 +374,15 @@ def _positive(value: object, name: str) -> float:
     return number
 
 
+def _spacing(value: object, name: str) -> float:
+    number = _positive(value, name)
+    if not MIN_SPACING_M <= number <= MAX_SPACING_M:
+        raise ModelInputError(
+            f"{name} = {number:g} m is outside the accepted {MIN_SPACING_M:g} m to {MAX_SPACING_M:g} m"
+        )
+    return number
+
+
 def _as_heights(heights_m: ArrayLike, ndim: int, what: str) -> NDArray[np.float64]:
     try:
         z = np.asarray(heights_m, dtype=float)
@@ -377,12 +394,19 @@ def _as_heights(heights_m: ArrayLike, ndim: int, what: str) -> NDArray[np.float6
         raise ModelInputError(f"the {what} is empty")
     if not np.all(np.isfinite(z)):
         raise ModelInputError(f"{what} heights must be finite (found NaN or Inf)")
+    peak = float(np.max(np.abs(z)))
+    if peak > MAX_ABS_HEIGHT_M:
+        raise ModelInputError(f"{what} heights reach {peak:.3g} m, above the {MAX_ABS_HEIGHT_M:g} m accepted")
+    if float(np.max(z)) - float(np.min(z)) < MIN_HEIGHT_SPREAD_M:
+        raise ModelInputError(
+            f"the {what} varies by less than {MIN_HEIGHT_SPREAD_M:g} m: it is flat to measurement precision"
+        )
     return z
 
 
 def _as_profile(heights_m: ArrayLike, spacing_m: float, minimum: int) -> NDArray[np.float64]:
     z = _as_heights(heights_m, 1, "profile")
-    _positive(spacing_m, "spacing_m")
+    _spacing(spacing_m, "spacing_m")
     if z.size < minimum:
         raise ModelInputError(f"a profile needs at least {minimum} points, got {z.size}")
     return z
@@ -390,8 +414,8 @@ def _as_profile(heights_m: ArrayLike, spacing_m: float, minimum: int) -> NDArray
 
 def _as_map(heights_m: ArrayLike, spacing_x_m: float, spacing_y_m: float) -> NDArray[np.float64]:
     z = _as_heights(heights_m, 2, "height map")
-    _positive(spacing_x_m, "spacing_x_m")
-    _positive(spacing_y_m, "spacing_y_m")
+    _spacing(spacing_x_m, "spacing_x_m")
+    _spacing(spacing_y_m, "spacing_y_m")
     if min(z.shape) < MIN_MAP_POINTS_PER_AXIS:
         raise ModelInputError(
             f"a height map needs at least {MIN_MAP_POINTS_PER_AXIS} points per axis, got shape {z.shape}"
@@ -453,8 +477,9 @@ def profile_roughness(
     Raises
     ------
     ModelInputError
-        Non-finite, empty, not 1D or too short; non-positive spacing; a cut-off too long for the
-        profile or too short for its sampling; a profile flat after form removal.
+        Non-finite, empty, not 1D or too short; heights or spacing outside the accepted scales
+        (``MAX_ABS_HEIGHT_M``, ``MIN_HEIGHT_SPREAD_M``, ``MIN_SPACING_M``, ``MAX_SPACING_M``); a cut-off
+        too long for the profile or too short for its sampling; a profile flat after form removal.
 
     References
     ----------
@@ -551,7 +576,8 @@ def areal_roughness(
     Raises
     ------
     ModelInputError
-        Non-finite, empty, not 2D or too small; non-positive spacing; a cut-off too long for the map;
+        Non-finite, empty, not 2D or too small; heights or spacings outside the accepted scales (as
+        for :func:`profile_roughness`); a cut-off too long for the map;
         a map flat after form removal.
 
     References

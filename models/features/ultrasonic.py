@@ -46,6 +46,14 @@ DEFAULT_MAX_THICKNESS_TO_WAVELENGTH = 0.05
 DEFAULT_MIN_PLAUSIBLE_THICKNESS_M = 1e-10
 DEFAULT_MAX_PLAUSIBLE_THICKNESS_M = 1e-3
 
+#: Accepted material properties and frequencies: far beyond real oils, metals and transducers either way
+#: (density [kg/m^3], speed of sound [m/s], impedance [kg/(m^2 s)], frequency [Hz]). Outside them the
+#: spring model's products and quotients overflow or underflow double precision.
+DENSITY_RANGE_KG_M3 = (1e-3, 1e5)
+SOUND_SPEED_RANGE_M_S = (1.0, 1e5)
+IMPEDANCE_RANGE_KG_M2_S = (DENSITY_RANGE_KG_M3[0] * SOUND_SPEED_RANGE_M_S[0], 1e10)
+FREQUENCY_RANGE_HZ = (1.0, 1e12)
+
 SpectrumEstimate = Literal["least_squares", "median"]
 _ScalarT = TypeVar("_ScalarT", bound=np.generic)
 
@@ -113,8 +121,11 @@ class AcousticMedium:
     sound_speed_m_s: float
 
     def __post_init__(self) -> None:
-        for name in ("density_kg_m3", "sound_speed_m_s"):
-            object.__setattr__(self, name, _positive_number(getattr(self, name), name))
+        for name, limits in (
+            ("density_kg_m3", DENSITY_RANGE_KG_M3),
+            ("sound_speed_m_s", SOUND_SPEED_RANGE_M_S),
+        ):
+            object.__setattr__(self, name, _within(_positive_number(getattr(self, name), name), name, limits))
 
     @classmethod
     def from_bulk_modulus(cls, bulk_modulus_pa: float, density_kg_m3: float) -> AcousticMedium:
@@ -213,10 +224,18 @@ def _positive_number(value: object, name: str) -> float:
     return number
 
 
+def _within(number: float, name: str, limits: tuple[float, float]) -> float:
+    low, high = limits
+    if not low <= number <= high:
+        raise ModelInputError(f"{name} = {number:g} is outside the accepted range {low:g} to {high:g}")
+    return number
+
+
 def _impedance(solid: Solid, name: str) -> float:
     if isinstance(solid, AcousticMedium):
         return solid.impedance_kg_m2_s
-    return _positive_number(solid, f"{name} impedance [kg/(m^2 s)]")
+    label = f"{name} impedance [kg/(m^2 s)]"
+    return _within(_positive_number(solid, label), label, IMPEDANCE_RANGE_KG_M2_S)
 
 
 def _impedances(solid_1: Solid, solid_2: Solid | None) -> tuple[float, float]:
@@ -366,8 +385,9 @@ def film_thickness_from_reflection(
     Raises
     ------
     ModelInputError
-        Non-finite, empty, multi-dimensional or negative |R|; non-positive or non-finite frequency;
-        mismatched lengths; non-positive material properties.
+        Non-finite, empty, multi-dimensional or negative |R|; non-positive or non-finite frequency, or
+        one outside ``FREQUENCY_RANGE_HZ``; mismatched lengths; non-positive material properties, or
+        ones outside ``DENSITY_RANGE_KG_M3``, ``SOUND_SPEED_RANGE_M_S``, ``IMPEDANCE_RANGE_KG_M2_S``.
 
     References
     ----------
@@ -387,6 +407,9 @@ def film_thickness_from_reflection(
         raise ModelInputError("reflection_magnitude is a magnitude and must be non-negative")
     if np.any(f <= 0):
         raise ModelInputError("frequency_hz must be positive [Hz]")
+    low, high = FREQUENCY_RANGE_HZ
+    if np.any((f < low) | (f > high)):
+        raise ModelInputError(f"frequency_hz must lie in the accepted range {low:g} Hz to {high:g} Hz")
 
     h = _thickness_per_frequency(r, f, lubricant.bulk_modulus_pa, z1, z2)
     out_of_range = ~np.isfinite(h)

@@ -65,6 +65,14 @@ _DB_PER_NEPER = 10.0 / math.log(10.0)
 #: Variance of a quintic LSQ spline with uniform knots h bins apart, fitted to a Welch-Hann log PSD,
 #: is about this times the per-bin variance over h (measured on white noise, h >= 8 bins).
 _QUINTIC_NOISE_GAIN = 1.9
+#: Longest Welch segment [samples] a sample rate may ask for; beyond it the rate is refused before any
+#: array is made (a 2**31-point segment alone would take 16 GiB).
+MAX_SEGMENT_SAMPLES = 2**31
+#: Accepted amplitude of a window [m/s^2]: no sample above the first, and a spread (max - min) of at
+#: least the second. Far beyond any accelerometer either way; outside them the squared samples of the
+#: PSD would overflow or underflow double precision and the features would be inf or NaN.
+MAX_ABS_SAMPLE_M_S2 = 1e20
+MIN_SPREAD_M_S2 = 1e-20
 
 
 @dataclass(frozen=True)
@@ -285,10 +293,27 @@ class _Plan:
     overlap_correlation: tuple[float, ...]
 
 
+def _segment_lengths(settings: VibrationSettings, fs: float) -> tuple[int, int]:
+    """Welch segment length and overlap [samples] at ``fs`` [Hz], computed without making any array."""
+    points = fs / settings.frequency_resolution_hz - 1e-9
+    if points > MAX_SEGMENT_SAMPLES:
+        raise ModelInputError(
+            f"sample_rate_hz {fs:g} Hz is too high: a {settings.frequency_resolution_hz:g} Hz resolution "
+            f"would need Welch segments of more than {MAX_SEGMENT_SAMPLES} samples"
+        )
+    nperseg = scipy.fft.next_fast_len(max(1, math.ceil(points)), real=True)
+    return nperseg, round(settings.overlap_fraction * nperseg)
+
+
+def _samples_needed(settings: VibrationSettings, fs: float) -> tuple[int, int]:
+    """Fewest samples for ``settings.min_segments`` segments at ``fs`` [Hz], and the segment length."""
+    nperseg, noverlap = _segment_lengths(settings, fs)
+    return nperseg + (settings.min_segments - 1) * (nperseg - noverlap), nperseg
+
+
 @lru_cache(maxsize=32)
 def _plan(settings: VibrationSettings, fs: float) -> _Plan:
-    nperseg = scipy.fft.next_fast_len(math.ceil(fs / settings.frequency_resolution_hz - 1e-9), real=True)
-    noverlap = round(settings.overlap_fraction * nperseg)
+    nperseg, noverlap = _segment_lengths(settings, fs)
     try:
         window = np.asarray(scipy.signal.get_window(settings.window, nperseg), dtype=float)
     except ValueError as exc:
@@ -305,7 +330,7 @@ def _plan(settings: VibrationSettings, fs: float) -> _Plan:
     margin = 10  # bins beyond the band so that the spline's clamped ends stay out of it
     lo = max(1, math.floor(settings.band_low_hz / df) - margin)
     hi = min(nperseg // 2 - 1, math.ceil(high / df) + margin)
-    x = np.arange(lo, hi + 1) * df
+    x = np.arange(lo, hi + 1, dtype=np.float64) * df
     band = (int(np.searchsorted(x, settings.band_low_hz)), int(np.searchsorted(x, high, side="right")) - 1)
     step = nperseg - noverlap
     power = float(window @ window)
@@ -377,8 +402,7 @@ def minimum_window_samples(
     sample_rate_hz: float, settings: VibrationSettings = DEFAULT_VIBRATION_SETTINGS
 ) -> int:
     """Fewest samples a window needs at this sample rate for ``settings.min_segments`` segments."""
-    plan = _plan(settings, _sample_rate(sample_rate_hz))
-    return plan.nperseg + (settings.min_segments - 1) * (plan.nperseg - plan.noverlap)
+    return _samples_needed(settings, _sample_rate(sample_rate_hz))[0]
 
 
 def _sample_rate(sample_rate_hz: float) -> float:
@@ -433,6 +457,16 @@ def _validated_window(samples: ArrayLike, unit: str) -> NDArray[np.float64]:
     if x.max() == x.min():
         raise ModelInputError("the window is constant: it holds no vibration")
     factor = UNIT_FACTORS[unit]
+    peak = float(np.max(np.abs(x))) * factor
+    if peak > MAX_ABS_SAMPLE_M_S2:
+        raise ModelInputError(
+            f"the window holds a sample of {peak:.3g} m/s^2, above the {MAX_ABS_SAMPLE_M_S2:g} m/s^2 accepted"
+        )
+    spread = (float(x.max()) - float(x.min())) * factor
+    if spread < MIN_SPREAD_M_S2:
+        raise ModelInputError(
+            f"the window varies by {spread:.3g} m/s^2 only, below the {MIN_SPREAD_M_S2:g} m/s^2 resolvable"
+        )
     return x * factor if factor != 1.0 else x
 
 
@@ -524,9 +558,11 @@ def vibration_features(
     Raises
     ------
     ModelInputError
-        Empty, not one-dimensional, non-finite or constant window; window shorter than
+        Empty, not one-dimensional, non-finite or constant window; a sample above
+        ``MAX_ABS_SAMPLE_M_S2`` or a spread below ``MIN_SPREAD_M_S2``; window shorter than
         ``minimum_window_samples``; non-positive or non-finite sample rate; unknown unit; a sample
-        rate too low for the search band.
+        rate too low for the search band, or so high that a segment would exceed
+        ``MAX_SEGMENT_SAMPLES``.
 
     References
     ----------
@@ -534,13 +570,14 @@ def vibration_features(
     """
     x = _validated_window(samples, unit)
     fs = _sample_rate(sample_rate_hz)
-    plan = _plan(settings, fs)
-    needed = plan.nperseg + (settings.min_segments - 1) * (plan.nperseg - plan.noverlap)
+    # Checked before the plan is made, whose arrays grow with the sample rate, not the window.
+    needed, nperseg = _samples_needed(settings, fs)
     if x.size < needed:
         raise ModelInputError(
             f"the window has {x.size} samples; settings {settings.version!r} need at least {needed} at "
-            f"{fs:g} Hz ({settings.min_segments} segments of {plan.nperseg})"
+            f"{fs:g} Hz ({settings.min_segments} segments of {nperseg})"
         )
+    plan = _plan(settings, fs)
     flags = _quality_flags(x, settings)
     raw = _welch(x, plan, fs)
     p = raw[plan.fit]

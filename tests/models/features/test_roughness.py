@@ -319,7 +319,7 @@ GOOD = np.sin(np.arange(2000) / 7.0) * 1e-6
         (GOOD, -DX, "spacing_m must be a positive length"),
         (GOOD, np.nan, "spacing_m must be a positive length"),
         (["a", "b"], DX, "must be numeric"),
-        (np.full(100, 3e-6), DX, "flat after form removal"),
+        (np.full(100, 3e-6), DX, "flat to measurement precision"),
         (np.linspace(0, 1e-5, 100), DX, "flat after form removal"),
     ],
     ids=[

@@ -195,7 +195,7 @@ GOOD = np.sin(np.arange(40 * 50).reshape(40, 50) / 7.0) * 1e-6
         (GOOD, 0.0, DY, "spacing_x_m must be a positive length"),
         (GOOD, DX, -DY, "spacing_y_m must be a positive length"),
         (GOOD, DX, np.inf, "spacing_y_m must be a positive length"),
-        (np.full((10, 10), 1e-6), DX, DY, "flat after form removal"),
+        (np.full((10, 10), 1e-6), DX, DY, "flat to measurement precision"),
     ],
     ids=[
         "nan",

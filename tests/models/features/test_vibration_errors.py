@@ -47,6 +47,13 @@ def test_bad_window(samples: object, match: str) -> None:
         (float("inf"), "positive, finite frequency"),
         ("fast", "must be a number in Hz"),
         (1000.0, "leaves no CRF band"),  # 0.45 fs = 450 Hz lies below the 500 Hz band start
+        (5e-324, "leaves no CRF band"),  # the smallest denormal: a one-sample segment, no band
+        # Found by fuzzing: these rates used to build a Welch plan of the rate's size before the window's
+        # length was checked (a MemoryError at 1e15 Hz, OverflowError at 1e300 Hz, minutes at 1e9 Hz).
+        (1e9, "need at least 640000000 at 1e[+]09 Hz"),
+        (1e15, "too high: a 3.125 Hz resolution would need Welch segments of more than 2147483648"),
+        (1e300, "too high"),
+        (1.7e308, "too high"),
     ],
 )
 def test_bad_sample_rate(rate: object, match: str) -> None:
