@@ -36,18 +36,23 @@ _CLIENT_REQUEST_ID = re.compile(r"^[A-Za-z0-9._-]{1,64}$")
 _PLAIN = re.compile(r"^[\x21-\x7e]*$")
 
 
+# The rest of a refused body is never read, so the connection cannot carry another request: the
+# answer says so, and uvicorn closes the connection once it is sent.
+_CLOSE: Final = {"Connection": "close"}
+
+
 class BodyTooLargeError(HTTPException):
-    """The body grew past the limit while it was being read (413)."""
+    """The body grew past the limit while it was being read (413; the connection is closed)."""
 
     def __init__(self, limit_bytes: int) -> None:
-        super().__init__(413, f"the request body exceeds the limit of {limit_bytes} bytes")
+        super().__init__(413, f"the request body exceeds the limit of {limit_bytes} bytes", headers=_CLOSE)
 
 
 class BodyReadTimeoutError(HTTPException):
-    """The body did not arrive in time (408)."""
+    """The body did not arrive in time (408; the connection is closed)."""
 
     def __init__(self, timeout_s: float) -> None:
-        super().__init__(408, f"the request body did not arrive within {timeout_s:g} s")
+        super().__init__(408, f"the request body did not arrive within {timeout_s:g} s", headers=_CLOSE)
 
 
 class _StartTrackingSend:
@@ -128,8 +133,7 @@ class RequestLimitsMiddleware:
             str(exc.detail),
             instance=scope.get("path", ""),
             request_id=request_id if isinstance(request_id, str) else None,
-            # The rest of the body is not read, so the connection cannot carry another request.
-            headers={"Connection": "close"},
+            headers=_CLOSE,
         )
         await response(scope, receive, send)
 

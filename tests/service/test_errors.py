@@ -23,7 +23,9 @@ from service.schemas.base import ApiModel
 from service.settings import Settings
 
 LIMIT_BYTES = 4096
-BODY_TIMEOUT_S = 0.3  # short so the slow-body test is quick; the client below is far slower than this
+# Short so the slow-body test is quick (its client is far slower), but long enough that the other
+# tests' bodies, streamed through the test client on a loaded machine, never reach it (0.3 s did).
+BODY_TIMEOUT_S = 2.0
 
 
 class Window(ApiModel):
@@ -146,6 +148,7 @@ def test_streamed_oversized_body_is_413(api: TestClient, path: str) -> None:
     response = api.post(path, content=chunks(LIMIT_BYTES + 500), headers={"content-type": "application/json"})
     assert "content-length" not in response.request.headers
     assert_problem(response, 413, "content-too-large")
+    assert response.headers["connection"] == "close"  # the unread rest cannot carry a request
 
 
 def test_wrong_content_type_is_415(api: TestClient) -> None:
@@ -295,6 +298,7 @@ def test_slow_body_is_cut_off_with_408(error_app: FastAPI) -> None:
     start = next(m for m in sent if m["type"] == "http.response.start")
     body = b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
     assert start["status"] == 408
+    assert (b"connection", b"close") in start["headers"]  # the unread rest cannot carry a request
     assert strict_json(body.decode())["type"] == "/problems/request-timeout"
 
 
