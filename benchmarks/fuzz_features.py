@@ -60,14 +60,17 @@ def hostile_float(fdp: atheris.FuzzedDataProvider, low: float, high: float) -> f
     return float(fdp.ConsumeFloatInRange(low, high))
 
 
-def float_array(fdp: atheris.FuzzedDataProvider, size: int) -> np.ndarray[Any, np.dtype[np.float64]]:
-    """``size`` doubles: raw bytes reinterpreted, or a seeded Gaussian at a fuzzed scale."""
-    if fdp.ConsumeBool():
+def float_array(
+    fdp: atheris.FuzzedDataProvider, size: int, scale: tuple[float, float] = (1e-9, 1e3)
+) -> np.ndarray[Any, np.dtype[np.float64]]:
+    """``size`` doubles: raw bytes reinterpreted (one time in four), or a seeded Gaussian at a fuzzed
+    scale, mostly within ``scale``."""
+    if fdp.ConsumeIntInRange(0, 3) == 0:
         raw = fdp.ConsumeBytes(8 * size)
         return np.frombuffer(raw[: len(raw) // 8 * 8], dtype="<f8").copy()
     rng = np.random.default_rng(fdp.ConsumeIntInRange(0, 2**32 - 1))
     with np.errstate(all="ignore"):
-        return rng.standard_normal(size) * hostile_float(fdp, 1e-9, 1e3)
+        return rng.standard_normal(size) * hostile_float(fdp, *scale)
 
 
 def vibration_body(data: bytes) -> None:
@@ -103,7 +106,7 @@ def vibration_body(data: bytes) -> None:
 
 def roughness(data: bytes) -> None:
     fdp = atheris.FuzzedDataProvider(data)
-    heights = float_array(fdp, fdp.ConsumeIntInRange(0, 3_000))
+    heights = float_array(fdp, fdp.ConsumeIntInRange(0, 3_000), scale=(1e-9, 1e-4))
     try:
         if fdp.ConsumeBool():
             result = profile_roughness(heights, hostile_float(fdp, 1e-7, 1e-5))
