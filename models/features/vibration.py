@@ -53,13 +53,18 @@ from scipy.linalg import cho_solve_banded
 
 from models.exceptions import ModelInputError
 from models.features.spline import DEGREE, SplineFit, evaluate_spline, lsq_quintic
-from models.features.welch import SpectrumPlan, spectrum_plan, spline_basis, welch_density
+from models.features.welch import SpectrumPlan, samples_needed, spectrum_plan, spline_basis, welch_density
 
 #: Standard gravity, for windows in g [m/s^2].
 STANDARD_GRAVITY_M_S2 = 9.80665
 #: Accepted units of the window and their factor to m/s^2.
 UNIT_FACTORS = {"g": STANDARD_GRAVITY_M_S2, "m/s2": 1.0, "m/s^2": 1.0}
 _DB_PER_NEPER = 10.0 / math.log(10.0)
+#: Accepted amplitude of a window [m/s^2]: no sample above the first, and a spread (max - min) of at
+#: least the second. Far beyond any accelerometer either way; outside them the squared samples of the
+#: PSD would overflow or underflow double precision and the features would be inf or NaN.
+MAX_ABS_SAMPLE_M_S2 = 1e20
+MIN_SPREAD_M_S2 = 1e-20
 
 
 @dataclass(frozen=True)
@@ -223,8 +228,7 @@ def minimum_window_samples(
     sample_rate_hz: float, settings: VibrationSettings = DEFAULT_VIBRATION_SETTINGS
 ) -> int:
     """Fewest samples a window needs at this sample rate for ``settings.min_segments`` segments."""
-    plan = spectrum_plan(settings, _sample_rate(sample_rate_hz))
-    return plan.nperseg + (settings.min_segments - 1) * (plan.nperseg - plan.noverlap)
+    return samples_needed(settings, _sample_rate(sample_rate_hz))[0]
 
 
 def _sample_rate(sample_rate_hz: float) -> float:
@@ -279,6 +283,16 @@ def _validated_window(samples: ArrayLike, unit: str) -> NDArray[np.float64]:
     if x.max() == x.min():
         raise ModelInputError("the window is constant: it holds no vibration")
     factor = UNIT_FACTORS[unit]
+    peak = float(np.max(np.abs(x))) * factor
+    if peak > MAX_ABS_SAMPLE_M_S2:
+        raise ModelInputError(
+            f"the window holds a sample of {peak:.3g} m/s^2, above the {MAX_ABS_SAMPLE_M_S2:g} m/s^2 accepted"
+        )
+    spread = (float(x.max()) - float(x.min())) * factor
+    if spread < MIN_SPREAD_M_S2:
+        raise ModelInputError(
+            f"the window varies by {spread:.3g} m/s^2 only, below the {MIN_SPREAD_M_S2:g} m/s^2 resolvable"
+        )
     return x * factor if factor != 1.0 else x
 
 
@@ -370,9 +384,11 @@ def vibration_features(
     Raises
     ------
     ModelInputError
-        Empty, not one-dimensional, non-finite or constant window; window shorter than
+        Empty, not one-dimensional, non-finite or constant window; a sample above
+        ``MAX_ABS_SAMPLE_M_S2`` or a spread below ``MIN_SPREAD_M_S2``; window shorter than
         ``minimum_window_samples``; non-positive or non-finite sample rate; unknown unit; a sample
-        rate too low for the search band.
+        rate too low for the search band, or so high that a segment would exceed
+        ``welch.MAX_SEGMENT_SAMPLES``.
 
     References
     ----------
@@ -380,13 +396,14 @@ def vibration_features(
     """
     x = _validated_window(samples, unit)
     fs = _sample_rate(sample_rate_hz)
-    plan = spectrum_plan(settings, fs)
-    needed = plan.nperseg + (settings.min_segments - 1) * (plan.nperseg - plan.noverlap)
+    # Checked before the plan is made, whose arrays grow with the sample rate, not the window.
+    needed, nperseg = samples_needed(settings, fs)
     if x.size < needed:
         raise ModelInputError(
             f"the window has {x.size} samples; settings {settings.version!r} need at least {needed} at "
-            f"{fs:g} Hz ({settings.min_segments} segments of {plan.nperseg})"
+            f"{fs:g} Hz ({settings.min_segments} segments of {nperseg})"
         )
+    plan = spectrum_plan(settings, fs)
     flags = _quality_flags(x, settings)
     raw = welch_density(x, plan, fs)
     p = raw[plan.fit]

@@ -34,6 +34,9 @@ if TYPE_CHECKING:
 #: Variance of a quintic LSQ spline with uniform knots h bins apart, fitted to a Welch-Hann log PSD,
 #: is about this times the per-bin variance over h (measured on white noise, h >= 8 bins).
 QUINTIC_NOISE_GAIN = 1.9
+#: Longest Welch segment [samples] a sample rate may ask for; beyond it the rate is refused before any
+#: array is made (a 2**31-point segment alone would take 16 GiB).
+MAX_SEGMENT_SAMPLES = 2**31
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,11 +53,28 @@ class SpectrumPlan:
     overlap_correlation: tuple[float, ...]
 
 
+def segment_lengths(settings: VibrationSettings, fs: float) -> tuple[int, int]:
+    """Welch segment length and overlap [samples] at ``fs`` [Hz], computed without making any array."""
+    points = fs / settings.frequency_resolution_hz - 1e-9
+    if points > MAX_SEGMENT_SAMPLES:
+        raise ModelInputError(
+            f"sample_rate_hz {fs:g} Hz is too high: a {settings.frequency_resolution_hz:g} Hz resolution "
+            f"would need Welch segments of more than {MAX_SEGMENT_SAMPLES} samples"
+        )
+    nperseg = scipy.fft.next_fast_len(max(1, math.ceil(points)), real=True)
+    return nperseg, round(settings.overlap_fraction * nperseg)
+
+
+def samples_needed(settings: VibrationSettings, fs: float) -> tuple[int, int]:
+    """Fewest samples for ``settings.min_segments`` segments at ``fs`` [Hz], and the segment length."""
+    nperseg, noverlap = segment_lengths(settings, fs)
+    return nperseg + (settings.min_segments - 1) * (nperseg - noverlap), nperseg
+
+
 @lru_cache(maxsize=32)
 def spectrum_plan(settings: VibrationSettings, fs: float) -> SpectrumPlan:
     """The Welch segment, window, fit range and search band for ``settings`` at ``fs`` [Hz]."""
-    nperseg = scipy.fft.next_fast_len(math.ceil(fs / settings.frequency_resolution_hz - 1e-9), real=True)
-    noverlap = round(settings.overlap_fraction * nperseg)
+    nperseg, noverlap = segment_lengths(settings, fs)
     try:
         window = np.asarray(scipy.signal.get_window(settings.window, nperseg), dtype=float)
     except ValueError as exc:
@@ -71,7 +91,7 @@ def spectrum_plan(settings: VibrationSettings, fs: float) -> SpectrumPlan:
     margin = 10  # bins beyond the band so that the spline's clamped ends stay out of it
     lo = max(1, math.floor(settings.band_low_hz / df) - margin)
     hi = min(nperseg // 2 - 1, math.ceil(high / df) + margin)
-    x = np.arange(lo, hi + 1) * df
+    x = np.arange(lo, hi + 1, dtype=np.float64) * df
     band = (int(np.searchsorted(x, settings.band_low_hz)), int(np.searchsorted(x, high, side="right")) - 1)
     step = nperseg - noverlap
     power = float(window @ window)
