@@ -145,9 +145,9 @@ READING_TOO_LATE = ProblemType(
     "reading-too-late",
     "Reading too late",
     409,
-    "The reading or event lies too far before the asset's latest assessed item: more than "
-    "LUBMON_MAX_LATENESS_S earlier, or it would recompute more than LUBMON_MAX_RECOMPUTE stored "
-    "assessments. Nothing was stored.",
+    "The reading or event lies too far before the asset's latest vibration window, indicators reading "
+    "or event (film and roughness readings do not count): more than LUBMON_MAX_LATENESS_S earlier, or "
+    "it would recompute more than LUBMON_MAX_RECOMPUTE stored assessments. Nothing was stored.",
 )
 READING_IN_FUTURE = ProblemType(
     "reading-in-future",

@@ -219,7 +219,8 @@ class Pipeline:
         if behind_s > self.settings.max_lateness_s:
             raise ProblemError(
                 READING_TOO_LATE,
-                f"{where}{utc_text(start.measured_at)} is {behind_s:g} s before the asset's latest item "
+                f"{where}{utc_text(start.measured_at)} is {behind_s:g} s before the asset's latest window, "
+                "indicators reading or event "
                 f"({utc_text(head.measured_at)}); at most {self.settings.max_lateness_s:g} s is accepted",
             )
         count = timelines.count_assessments_from(session, asset_id=timeline.asset_id, start=start)
@@ -545,10 +546,11 @@ class Pipeline:
     ) -> tuple[Asset, AssetEvent | None]:
         """Change an asset's name or configuration; a configuration change is a ``reconfigured`` event.
 
-        The new configuration applies from ``effective_at``, by default from just after the asset's latest
-        assessed item: every reading that arrives later and is not late is assessed with it. Before the
-        asset's first observation a change without ``effective_at`` records no event (there is nothing to
-        separate it from).
+        The new configuration applies from ``effective_at``, by default from just after the timeline's
+        head (the asset's latest vibration window, indicators reading or event): every reading that
+        arrives later and is not late is assessed with it. Before the asset's first window, indicators
+        reading or event a change without ``effective_at`` records no event (there is nothing to separate
+        it from).
         """
         if effective_at is not None:
             self.check_not_in_future(effective_at)

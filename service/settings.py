@@ -101,8 +101,9 @@ class Settings(BaseSettings):
     max_lateness_s: Annotated[float, Field(ge=0, le=10 * YEAR_S)] = Field(
         default=7 * DAY_S,
         description=(
-            "A reading or event more than this much older than the asset's latest assessed item is "
-            "refused with 409 reading-too-late [s]."
+            "A reading or event measured more than this before the asset's latest vibration window, "
+            "indicators reading or event (film and roughness readings do not count) is refused with "
+            "409 reading-too-late [s]."
         ),
     )
     max_recompute: Annotated[int, Field(ge=0, le=1_000_000)] = Field(

@@ -103,7 +103,8 @@ def get_asset(asset_id: str, session: ReadSessionDep) -> AssetOut:
     description=(
         "Changing the calibration, method, staleness limits or prior records a 'reconfigured' event in the "
         "history and starts a new classifier state from effective_at (default: just after the asset's "
-        "latest assessed item; before any, the change records no event). A change of the name alone "
+        "latest vibration window, indicators reading or event; before any, the change records no event). "
+        "A change of the name alone "
         "records nothing."
     ),
     responses=problem_responses(401, 403, 404, 409, 413, 415, 422, 503),

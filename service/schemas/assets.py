@@ -84,7 +84,10 @@ class AssetUpdate(ApiModel):
     )
     effective_at: Rfc3339 | None = Field(
         default=None,
-        description="When a new configuration takes effect; default just after the asset's latest item.",
+        description=(
+            "When a new configuration takes effect; default just after the asset's latest vibration "
+            "window, indicators reading or event."
+        ),
     )
 
 
