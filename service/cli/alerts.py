@@ -317,7 +317,11 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.out is None:
         sys.stdout.write(text)
-    else:
+        return 0
+    try:
         args.out.write_text(text)
-        print(f"wrote {args.out}", file=sys.stderr)
+    except OSError as exc:
+        print(f"lubmon alerts: cannot write {args.out}: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.out}", file=sys.stderr)
     return 0

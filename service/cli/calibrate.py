@@ -178,7 +178,7 @@ def _handle(args: argparse.Namespace) -> int:
         return 2
     except (ModelInputError, ValueError, OSError) as exc:
         print(f"lubmon calibrate: {exc}", file=sys.stderr)
-        return 1
+        return 2
     except ConvergenceError as exc:
         print(f"lubmon calibrate: the EHL solver did not converge: {exc}", file=sys.stderr)
         return 1

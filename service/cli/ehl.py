@@ -88,7 +88,7 @@ def _finite_or_none(value: float) -> float | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Solve and print; exit code 0 on success, 2 on bad input, 3 if the solver did not converge."""
+    """Solve and print; exit code 0 on success, 2 on bad input, 1 if the solver did not converge."""
     from models.exceptions import ConvergenceError, ModelInputError
     from models.lubrication import (
         LineContact,
@@ -132,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     except ConvergenceError as err:
         print(f"lubmon ehl: the solver did not converge: {err}", file=sys.stderr)
-        return 3
+        return 1
     ph_min, ph_c = pan_hamrock_films(groups, args.radius)
     out: dict[str, Any] = {
         "h_central_m": solution.h_central_m,

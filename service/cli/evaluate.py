@@ -104,7 +104,7 @@ def _handle(args: argparse.Namespace) -> int:
         plots = write_plots(Path(args.plots), table, result, args.method) if args.plots else []
     except (ModelInputError, ValueError, OSError) as exc:
         print(f"lubmon evaluate: {exc}", file=sys.stderr)
-        return 1
+        return 2
     report = score_report(cal, args.method, table, sc)
     report["plots"] = [str(p) for p in plots]
     if args.json:

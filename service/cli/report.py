@@ -185,7 +185,7 @@ def _handle(args: argparse.Namespace) -> int:
             bar.update()
         except (ModelInputError, ValueError, OSError) as exc:
             print(f"lubmon report: {exc}", file=sys.stderr)
-            return 1
+            return 2
     print(
         f"wrote {out / 'report.html'} with {len(FIGURES)} figures: accuracy {_percent(summary['accuracy'])} "
         f"({sc.correct}/{sc.scored} scored, {sc.n} samples, {args.method} method)"

@@ -98,3 +98,11 @@ def test_the_command_explains_a_bad_duration(tmp_path: Path) -> None:
     assert result.returncode == 2
     assert result.stdout == ""
     assert "lubmon alerts: 'fifteen' is not a Prometheus duration" in result.stderr
+
+
+def test_the_command_explains_an_output_file_it_cannot_write(tmp_path: Path) -> None:
+    out = tmp_path / "missing-directory" / "rules.yml"
+    result = run_cli("--out", str(out), cwd=tmp_path)
+    assert result.returncode == 2  # a file named on the command line that cannot be written
+    assert f"lubmon alerts: cannot write {out}" in result.stderr
+    assert not out.exists()

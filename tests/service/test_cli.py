@@ -1,7 +1,9 @@
-"""The lubmon command: help texts, db actions, and the refusals of 'serve' that happen before binding."""
+"""The lubmon command: help texts, exit statuses, db actions, and the refusals of 'serve' that happen
+before binding."""
 
 from __future__ import annotations
 
+import argparse
 import os
 import subprocess
 import sys
@@ -9,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from service.cli import main
+from service.cli import EXIT_STATUS, main
 from service.db import migrate
 
 
@@ -122,3 +124,25 @@ def test_db_reports_an_unreachable_database(free_port: int, capsys: pytest.Captu
     err = capsys.readouterr().err
     assert f"lubmon db: cannot use postgresql+psycopg://postgres@127.0.0.1:{free_port}/x:" in err
     assert "Connection refused" in err
+
+
+def _commands() -> list[str]:
+    from service.cli import build_parser
+
+    parser = build_parser()
+    (sub,) = (action for action in parser._actions if isinstance(action, argparse._SubParsersAction))
+    return sorted(sub.choices)
+
+
+@pytest.mark.parametrize("command", _commands())
+def test_every_command_documents_its_exit_status_and_exits_2_on_bad_usage(
+    command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main([command, "--help"])
+    assert exit_info.value.code == 0
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert " ".join(EXIT_STATUS.split()) in help_text
+    with pytest.raises(SystemExit) as exit_info:
+        main([command, "--no-such-option"])
+    assert exit_info.value.code == 2  # argparse's usage error, as for any other bad input

@@ -75,7 +75,7 @@ def test_bad_input_exits_with_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert "load_n" in capsys.readouterr().err
 
 
-def test_non_convergence_exits_with_3(
+def test_non_convergence_exits_with_1(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import models.lubrication as lubrication
@@ -87,5 +87,5 @@ def test_non_convergence_exits_with_3(
 
     # The handler imports the solver when it runs, so patching the package attribute reaches it.
     monkeypatch.setattr(lubrication, "solve_line_contact", one_iteration)
-    assert main(["ehl", "--speed", "2", "--json"]) == 3
+    assert main(["ehl", "--speed", "2", "--json"]) == 1
     assert "did not converge" in capsys.readouterr().err

@@ -146,12 +146,12 @@ def test_report_writes_the_figures_and_a_summary_with_the_evaluate_numbers(
 
 def test_report_explains_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     missing = tmp_path / "missing.csv"
-    assert main(["report", "--calibration", "default", "--data", str(missing), "--out", str(tmp_path)]) == 1
+    assert main(["report", "--calibration", "default", "--data", str(missing), "--out", str(tmp_path)]) == 2
     assert "lubmon report:" in capsys.readouterr().err
     unlabelled = tmp_path / "unlabelled.csv"
     unlabelled.write_text("oft_m,wsr_m,crf_hz,crfa\n1e-6,5e-7,3000,0.001\n")
     assert (
-        main(["report", "--calibration", "default", "--data", str(unlabelled), "--out", str(tmp_path)]) == 1
+        main(["report", "--calibration", "default", "--data", str(unlabelled), "--out", str(tmp_path)]) == 2
     )
     assert "stage" in capsys.readouterr().err
     assert not (tmp_path / "report.html").exists()

@@ -125,9 +125,9 @@ def test_scenario_runs_the_simulation_with_the_options(
     assert cal.fingerprint != load_default_calibration().fingerprint
 
 
-def test_scenario_option_errors_exit_1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_scenario_option_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["calibrate", "--scenario", "paper-rig", "--speed-steps", "4", "--out", str(tmp_path / "c.json")]
-    assert main(argv) == 1
+    assert main(argv) == 2
     assert "speed_steps does not apply" in capsys.readouterr().err
     assert not (tmp_path / "c.json").exists()
 
@@ -135,7 +135,7 @@ def test_scenario_option_errors_exit_1(tmp_path: Path, capsys: pytest.CaptureFix
 def test_bad_data_fails_with_a_message(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.csv"
     bad.write_text("sample,stage,oft_m\n1,good_lubrication,1e-6\n")
-    assert main(["calibrate", "--data", str(bad), "--out", str(tmp_path / "c.json")]) == 1
+    assert main(["calibrate", "--data", str(bad), "--out", str(tmp_path / "c.json")]) == 2
     assert "lacks the indicator column(s) wsr_m, crf_hz, crfa" in capsys.readouterr().err
 
 
@@ -160,5 +160,5 @@ def test_feature_settings_are_stored_and_identify_the_calibration(tmp_path: Path
     assert cal.fingerprint != load_default_calibration().fingerprint
     settings.write_text("[1, 2]")
     assert (
-        main(["calibrate", "--data", str(DATA), "--out", str(out), "--feature-settings", str(settings)]) == 1
+        main(["calibrate", "--data", str(DATA), "--out", str(out), "--feature-settings", str(settings)]) == 2
     )

@@ -61,7 +61,7 @@ def test_unlabelled_data_and_missing_calibration(
 ) -> None:
     data = tmp_path / "d.csv"
     data.write_text("sample,oft_m,wsr_m,crf_hz,crfa\n1,1e-6,5e-7,3000,0\n")
-    assert main(["evaluate", "--calibration", "default", "--data", str(data)]) == 1
+    assert main(["evaluate", "--calibration", "default", "--data", str(data)]) == 2
     assert "lacks the 'stage' column" in capsys.readouterr().err
-    assert main(["evaluate", "--calibration", str(tmp_path / "none.json"), "--data", str(physics_csv)]) == 1
+    assert main(["evaluate", "--calibration", str(tmp_path / "none.json"), "--data", str(physics_csv)]) == 2
     assert "none.json" in capsys.readouterr().err
