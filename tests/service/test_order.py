@@ -158,6 +158,7 @@ def test_a_mixed_run_in_any_arrival_order_gives_the_sorted_history(
     make_window: Callable[..., Any],
     profile: Callable[[float], list[float]],
     audit_database: Callable[[str], dict[str, dict[str, int]]],
+    snapshot_database: Callable[[str, list[str]], dict[str, dict[str, Any]]],
     json_differences: Differences,
 ) -> None:
     """Bounded: 5 assets x 21 items, 10 of them windows of 25,600 samples."""
@@ -195,6 +196,10 @@ def test_a_mixed_run_in_any_arrival_order_gives_the_sorted_history(
     assert {asset: c["assessments"] for asset, c in counts_by_asset.items()} == dict.fromkeys(
         ["sorted", *orders], 13
     )
+    # What is kept for the next reading is the same too: the classifier state, the head, the stage.
+    kept = snapshot_database(app_settings.database_url, ["sorted", *orders])
+    for name in orders:
+        assert kept[name]["state"] == kept["sorted"]["state"], name
 
 
 def small_run(make_window: Callable[..., Any]) -> list[Item]:
