@@ -5,9 +5,13 @@ One mixed run of an asset (film readings, roughness profiles, binary vibration w
 readings and maintenance events, with ties at one instant and a window that goes stale) is posted once
 in time order and in several arrival orders, each to an asset of its own, on both engines. Every
 asset's whole history (each assessment's sequence, status, stage, probabilities, weights,
-memberships, indicators and flags, and the events in their places) and its latest stage must equal
-the sorted asset's, with only the arrival times ``received_at`` allowed to differ. A hypothesis test
-then tries many more arrival orders of a smaller run on SQLite.
+memberships, indicators and flags, and the events in their places), its latest stage and spectrum,
+and its stored classifier state must equal the sorted asset's, with only the arrival times
+``received_at`` allowed to differ (no id in a history depends on arrival). The answers'
+``recomputed_assessments`` add up to what ``lubmon_assessments_recomputed_total`` counted. A
+hypothesis test then tries more arrival orders of a smaller run on SQLite.
+
+Both are bounded (about 10 to 15 s each per engine on a loaded two-core machine).
 """
 
 from __future__ import annotations
