@@ -209,10 +209,9 @@ class Pipeline:
             )
 
     def _check_lateness(
-        self, session: Session, timeline: timelines.TimelineHead, start: Position, where: str = ""
+        self, session: Session, asset_id: str, head: Position | None, start: Position, where: str = ""
     ) -> int:
         """Refuse an item too far before the head; the number of stored assessments it recomputes."""
-        head = timeline.head
         if head is None or start > head:
             return 0
         behind_s = (head.measured_at - start.measured_at).total_seconds()
@@ -222,7 +221,7 @@ class Pipeline:
                 f"{where}{utc_text(start.measured_at)} is {behind_s:g} s before the asset's latest item "
                 f"({utc_text(head.measured_at)}); at most {self.settings.max_lateness_s:g} s is accepted",
             )
-        count = timelines.count_assessments_from(session, asset_id=timeline.asset_id, start=start)
+        count = timelines.count_assessments_from(session, asset_id=asset_id, start=start)
         if count > self.settings.max_recompute:
             raise ProblemError(
                 READING_TOO_LATE,
@@ -253,13 +252,14 @@ class Pipeline:
 
         # Cheap checks first, so that a repeat, an unknown asset or a late item costs no features.
         with self.sessions.read() as session:
-            timeline = timelines.read_timeline(session, asset_id=asset_id)
-            stored = timelines.stored_readings(session, asset_id=asset_id, reading_ids=first_of)
+            head, stored = timelines.head_and_stored_readings(
+                session, asset_id=asset_id, reading_ids=first_of
+            )
             self._conflicts(asset_id, items, stored, where)
             fresh = [i for i in first_of if i not in stored]
             if not fresh:
                 return self._repeats(items, stored)
-            self._check_lateness(session, timeline, min(items[first_of[i]].position for i in fresh))
+            self._check_lateness(session, asset_id, head, min(items[first_of[i]].position for i in fresh))
 
         computed: dict[str, ComputedReading] = {}
         for reading_id in fresh:
@@ -338,7 +338,7 @@ class Pipeline:
         new_ids = fresh
         news = [items[first_of[i]] for i in new_ids]
         start = min(item.position for item in news)
-        self._check_lateness(session, timeline, start)
+        self._check_lateness(session, asset_id, timeline.head, start)
         received_at = self.clock()
         rows = [reading_row(asset_id, item, computed[item.reading_id], received_at) for item in news]
         late = timeline.head is not None and start < timeline.head
@@ -472,7 +472,7 @@ class Pipeline:
                         f"event {event.event_id!r} of asset {asset_id!r} is already stored with another body",
                     )
                 return IngestOutcome(bodies=[stored.response], created=[False])
-            self._check_lateness(session, timeline, event.position)
+            self._check_lateness(session, asset_id, timeline.head, event.position)
             row = AssetEvent(
                 asset_id=asset_id,
                 event_id=event.event_id,
@@ -599,7 +599,7 @@ class Pipeline:
                     f"effective_at {utc_text(moment)} is before the asset's last reconfiguration "
                     f"({utc_text(previous[-1].measured_at)}); configuration changes must follow each other",
                 )
-            self._check_lateness(session, timeline, position, "effective_at: ")
+            self._check_lateness(session, asset_id, timeline.head, position, "effective_at: ")
             row = AssetEvent(
                 asset_id=asset_id,
                 event_id=event_id,

@@ -118,6 +118,12 @@ class GroupCommitter:
     def _apply(self, units: list[_Unit[Any]]) -> None:
         try:
             with self._sessions() as session, session.begin():
+                if len(units) == 1:
+                    # Alone in its transaction, a unit needs no savepoint: if it raises, the whole
+                    # transaction (only its own work) is rolled back below. Saves two statements, each
+                    # compiled anew, on every request that arrives when no other is waiting.
+                    units[0].result = units[0].work(session)
+                    return
                 for unit in units:
                     try:
                         with session.begin_nested():

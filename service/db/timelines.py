@@ -284,9 +284,24 @@ _SAVE_TIMELINE = (
         updated_at=sa.bindparam("updated_at"),
     )
 )
-_STORED_READINGS = sa.select(_readings.reading_id, _readings.body_sha256, _readings.response).where(
-    _readings.asset_id == sa.bindparam("asset_id"),
-    _readings.reading_id.in_(sa.bindparam("ids", expanding=True)),
+_HEAD_AND_STORED = (
+    sa.select(
+        _states.head_measured_at,
+        _states.head_order_key,
+        _readings.reading_id,
+        _readings.body_sha256,
+        _readings.response,
+    )
+    .select_from(
+        _states_table.outerjoin(
+            _readings_table,
+            sa.and_(
+                _readings.asset_id == _states.asset_id,
+                _readings.reading_id.in_(sa.bindparam("ids", expanding=True)),
+            ),
+        )
+    )
+    .where(_states.asset_id == sa.bindparam("asset_id"))
 )
 
 
@@ -387,12 +402,25 @@ def lock_timeline(session: Session, *, asset_id: str) -> TimelineHead:
     return _timeline(asset_id, row)
 
 
-def read_timeline(session: Session, *, asset_id: str) -> TimelineHead:
-    """The asset's timeline head without a lock (the early checks before the features are computed)."""
-    row = session.execute(_TIMELINE, {"asset_id": asset_id}).first()
-    if row is None:
+def head_and_stored_readings(
+    session: Session, *, asset_id: str, reading_ids: Iterable[str]
+) -> tuple[Position | None, dict[str, StoredItem]]:
+    """The asset's timeline head, and the body hash and first answer of its stored readings with any of
+    ``reading_ids``, in one statement and without a lock (the early checks before the features are
+    computed); raises AssetNotFoundError for an unknown asset."""
+    rows = session.execute(_HEAD_AND_STORED, {"asset_id": asset_id, "ids": sorted(set(reading_ids))}).all()
+    if not rows:
         raise AssetNotFoundError(asset_id)
-    return _timeline(asset_id, row)
+    first = rows[0]
+    head = None
+    if first.head_measured_at is not None and first.head_order_key is not None:
+        head = Position(first.head_measured_at, bytes(first.head_order_key))
+    stored = {
+        row.reading_id: StoredItem(row.body_sha256, dict(row.response))
+        for row in rows
+        if row.reading_id is not None
+    }
+    return head, stored
 
 
 def save_timeline(
@@ -417,13 +445,6 @@ def save_timeline(
             "updated_at": datetime.now(UTC),
         },
     )
-
-
-def stored_readings(session: Session, *, asset_id: str, reading_ids: Iterable[str]) -> dict[str, StoredItem]:
-    """Body hash and first answer of the asset's stored readings with any of ``reading_ids``."""
-    ids = sorted(set(reading_ids))
-    rows = session.execute(_STORED_READINGS, {"asset_id": asset_id, "ids": ids})
-    return {row.reading_id: StoredItem(row.body_sha256, dict(row.response)) for row in rows}
 
 
 def latest_contexts_at(

@@ -97,6 +97,26 @@ def test_units_share_one_transaction_and_fail_alone(engine: Engine) -> None:
     assert key_ids(engine) == ["k1", "k2"]  # the failed unit's row was rolled back to its savepoint
 
 
+def test_a_unit_alone_in_its_group_that_fails_stores_nothing(engine: Engine) -> None:
+    """A unit alone runs without a savepoint; its failure rolls back the whole (its own) transaction."""
+    committer = GroupCommitter(session_factories(engine).write)
+
+    def fails(session: Session) -> None:
+        repositories.add_api_key(session, key_id="bad", name="bad", scopes=[], key_sha256="0" * 64)
+        session.flush()
+        raise ValueError("this unit's own problem")
+
+    try:
+        with pytest.raises(ValueError, match="own problem"):
+            committer.run("a", fails)
+        assert committer.run("a", add_key("k1")) == "k1"  # the writer goes on
+        groups = committer.groups
+    finally:
+        committer.close()
+    assert groups == 2
+    assert key_ids(engine) == ["k1"]
+
+
 def test_a_failing_commit_fails_every_unit_of_the_group(migrated_sqlite_url: str) -> None:
     engine = create_engine(migrated_sqlite_url)
     committer = GroupCommitter(session_factories(engine).write)
