@@ -5,7 +5,8 @@ log to disk on every commit (1.7 ms on this machine when it is quiet, several ti
 and it holds the database's only write lock meanwhile, so one commit per request caps the ingest rate
 whatever the number of threads or workers. Here each request hands its database work to
 :meth:`GroupCommitter.run` and waits; one writer thread per process takes every unit waiting, runs each
-in its own SAVEPOINT inside one transaction, commits once, and only then wakes the requests.
+in its own SAVEPOINT inside one transaction (a unit alone in its group needs none), commits once, and
+only then wakes the requests.
 
 Each request's effect is still all or nothing: a unit that raises is rolled back to its savepoint and
 gets its own error, the others go on. If the commit itself fails, every unit of the group gets that
