@@ -22,20 +22,30 @@ PostgreSQL
 Helpers
     ``tcp_proxy``: a factory of loopback TCP forwarders that a test can cut and restore, to make a database
     unreachable without touching the shared server.
+    ``lubmon_wheel``: lubmon's wheel, built from this checkout once per run for the tests that check what
+    a non-editable install carries.
+    ``helper_module``: loads a helper module of the tests (``helper_module("ui/cdp.py")``) by its path.
+    ``fuzz_report``: where fuzzing tests count the cases they ran; the terminal summary reports the counts
+    under "Fuzzing".
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
+import importlib.util
 import os
 import secrets
 import shutil
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 
 import psycopg
 import pytest
@@ -315,6 +325,12 @@ def free_port() -> int:
 
 
 @pytest.fixture
+def free_port_factory() -> Callable[[], int]:
+    """Factory of TCP ports on 127.0.0.1 that were free a moment ago, for a test that needs several."""
+    return _free_port
+
+
+@pytest.fixture
 def tcp_proxy() -> Iterator[Callable[[str, int], TcpProxy]]:
     """Factory ``tcp_proxy(host, port)`` of :class:`TcpProxy` forwarders, all cut at the end of the test."""
     proxies: list[TcpProxy] = []
@@ -329,6 +345,94 @@ def tcp_proxy() -> Iterator[Callable[[str, int], TcpProxy]]:
         proxy.cut()
 
 
+TESTS = Path(__file__).resolve().parent
+
+
+@functools.cache
+def _load_test_helper(relative: str) -> ModuleType:
+    path = TESTS / relative
+    name = "lubmon_tests_" + relative.removesuffix(".py").replace("/", "_")
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None, path
+    assert spec.loader is not None, path
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # registered first: dataclasses look their module up while the class is made
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="session")
+def helper_module() -> Callable[[str], ModuleType]:
+    """``helper_module("ui/live_server.py")``: a helper module of the tests, by its path below tests/.
+
+    The tests are not a package (pytest's importlib mode), so the helpers beside them are loaded by path,
+    each once per run: every directory that asks for one gets the same module.
+    """
+    return _load_test_helper
+
+
+@pytest.fixture(scope="session")
+def lubmon_wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """lubmon's wheel, built once per run from this checkout (``pip wheel --no-deps --no-build-isolation``).
+
+    The build takes up to a minute on a busy machine; it counts against the first test that asks for it
+    (such tests carry ``slow`` and a timeout that allows for it). Tests must not change the file.
+    """
+    out = tmp_path_factory.mktemp("wheel")
+    root = Path(__file__).resolve().parents[1]
+    build = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            str(out),
+            str(root),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+    assert build.returncode == 0, build.stderr
+    (wheel,) = out.glob("lubmon-*.whl")
+    return wheel
+
+
+@dataclass
+class FuzzReport:
+    """Cases run by each fuzzer in this session per target (an API operation, a feature function), and
+    how many of them failed (a failing case is counted again each time Hypothesis replays or shrinks it)."""
+
+    counts: dict[str, dict[str, int]] = field(default_factory=dict)
+    failures: dict[str, int] = field(default_factory=dict)
+
+    def count(self, fuzzer: str, target: str, *, failed: bool = False) -> None:
+        targets = self.counts.setdefault(fuzzer, {})
+        targets[target] = targets.get(target, 0) + 1
+        self.failures[fuzzer] = self.failures.get(fuzzer, 0) + int(failed)
+
+    def lines(self) -> list[str]:
+        return [
+            f"{fuzzer}: {sum(targets.values())} cases over {len(targets)} targets, "
+            f"{self.failures.get(fuzzer, 0)} failed "
+            f"(fewest: {min(targets.values())} for {min(targets, key=targets.__getitem__)})"
+            for fuzzer, targets in sorted(self.counts.items())
+        ]
+
+
+_fuzz_report = FuzzReport()
+
+
+@pytest.fixture(scope="session")
+def fuzz_report() -> FuzzReport:
+    """This run's :class:`FuzzReport`; what tests count in it is printed in the terminal summary."""
+    return _fuzz_report
+
+
 # --- reporting: show that the PostgreSQL tests ran, and never let them skip silently under CI ---------
 
 _postgres_counts: dict[str, int] = {"passed": 0, "failed": 0, "skipped": 0}
@@ -336,6 +440,8 @@ _postgres_counts: dict[str, int] = {"passed": 0, "failed": 0, "skipped": 0}
 
 def pytest_configure(config: pytest.Config) -> None:
     _postgres_counts.update(passed=0, failed=0, skipped=0)
+    _fuzz_report.counts.clear()
+    _fuzz_report.failures.clear()
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
@@ -375,3 +481,7 @@ def pytest_terminal_summary(
         terminalreporter.write_line(
             "CI=true: skipped PostgreSQL tests count as a failure of the run", red=True
         )
+    if _fuzz_report.counts:
+        terminalreporter.section("Fuzzing")
+        for line in _fuzz_report.lines():
+            terminalreporter.write_line(line)
