@@ -73,7 +73,7 @@ from urllib.parse import quote, urlencode
 
 import numpy as np
 import orjson
-from bench_ingest import Server, tree_cpu_s
+from bench_ingest import Server, request, tree_cpu_s
 from tqdm import tqdm
 
 from models.dynamics.coupling import contact_excitation
@@ -624,6 +624,17 @@ def minute_line(minute: int, records: np.ndarray[Any, Any], answered: int, rss: 
 # --- setting up ------------------------------------------------------------------------------------
 
 
+def binary_request(port: int, path: str, body: bytes) -> tuple[int, bytes]:
+    """A binary window on a new connection (set-up only; the load keeps its connections)."""
+    connection = http.client.HTTPConnection("127.0.0.1", port, timeout=CLIENT_TIMEOUT_S)
+    try:
+        connection.request("POST", path, body=body, headers={"content-type": "application/octet-stream"})
+        response = connection.getresponse()
+        return response.status, response.read()
+    finally:
+        connection.close()
+
+
 def create_gateways(
     server: Server, prefix: str, count: int, life_s: float, seed: int, wall0: float, mono0: float
 ) -> list[GatewaySpec]:
@@ -644,7 +655,7 @@ def create_gateways(
             # The filter's prior dwell times scaled to the compressed life (a real one lasts months).
             dwell = [life_s / 3.0, life_s / 3.0]
             body = {"asset_id": asset, "name": f"soak {asset}", "mean_dwell_s": dwell}
-            status, answer = server.request("POST", "/v1/assets", json.dumps(body).encode())
+            status, answer = request(server.port, "POST", "/v1/assets", json.dumps(body).encode())
             if status != 201:
                 raise RuntimeError(f"creating {asset}: {status} {answer[:300]!r}")
         gateway = Gateway(spec, bank, wall0, mono0, tag="setup-")
@@ -653,7 +664,10 @@ def create_gateways(
         moment = time.monotonic() - 1.0  # before any reading of the phase
         for k in range(3):
             kind, method, path, body_bytes, content_type = gateway.next_request(moment + k * 0.001)
-            status, answer = server.request(method, path, body_bytes, content_type or "application/json")
+            if content_type == "application/octet-stream":
+                status, answer = binary_request(server.port, path, body_bytes)
+            else:
+                status, answer = request(server.port, method, path, body_bytes)
             if status != 201:
                 raise RuntimeError(f"setting up {spec.sensor_asset} ({kind}): {status} {answer[:300]!r}")
         specs.append(spec)
@@ -805,7 +819,8 @@ def main() -> int:
     )
     parser.add_argument(
         "--database-url",
-        help="database to use; it is migrated (default: a fresh SQLite file in a temporary directory)",
+        help="a database of its own, never a shared one: it is migrated and written to "
+        "(default: a fresh SQLite file in a temporary directory)",
     )
     parser.add_argument("--workers", type=int, default=1, help="uvicorn workers of the server (default 1)")
     parser.add_argument(
@@ -855,27 +870,27 @@ def main() -> int:
     migrate.upgrade(url)
     load_start = os.getloadavg()
     server = Server(url, args.workers, scratch, args.feature_processes)
-    print(
-        f"lubmon serve pid {server.process.pid} on port {server.port}: {engine_name}, {args.workers} "
-        f"worker(s), feature processes {args.feature_processes}; {os.cpu_count()} cores, load average "
-        f"{load_start[0]:.2f} {load_start[1]:.2f} {load_start[2]:.2f}; output {stem}.*",
-        flush=True,
-    )
-    wall0, mono0 = time.time(), time.monotonic()
-    cold_rss = tree_memory_mib(server.process.pid)
-    result: dict[str, Any] = {
-        "command": " ".join([sys.executable, *sys.argv]),
-        "started": stamp,
-        "database": engine_name,
-        "workers": args.workers,
-        "feature_processes": args.feature_processes,
-        "cores": os.cpu_count(),
-        "load_average_start": load_start,
-        "rss_after_start_mib": cold_rss[0],
-        "server_processes": cold_rss[2],
-        "cycle": CYCLE_COUNTS,
-    }
-    try:
+    try:  # from here on the server is stopped whatever happens
+        print(
+            f"lubmon serve pid {server.process.pid} on port {server.port}: {engine_name}, {args.workers} "
+            f"worker(s), feature processes {args.feature_processes}; {os.cpu_count()} cores, load average "
+            f"{load_start[0]:.2f} {load_start[1]:.2f} {load_start[2]:.2f}; output {stem}.*",
+            flush=True,
+        )
+        wall0, mono0 = time.time(), time.monotonic()
+        cold_rss = tree_memory_mib(server.process.pid)
+        result: dict[str, Any] = {
+            "command": " ".join([sys.executable, *sys.argv]),
+            "started": stamp,
+            "database": engine_name,
+            "workers": args.workers,
+            "feature_processes": args.feature_processes,
+            "cores": os.cpu_count(),
+            "load_average_start": load_start,
+            "rss_after_start_mib": cold_rss[0],
+            "server_processes": cold_rss[2],
+            "cycle": CYCLE_COUNTS,
+        }
         ramp: list[dict[str, Any]] = []
         if args.rate is None:
             for step, concurrency in enumerate(int(c) for c in args.ramp.split(",")):
@@ -971,7 +986,7 @@ def main() -> int:
         mismatches = []
         for spec in specs:
             for asset, setup in ((spec.sensor_asset, 1), (spec.indicator_asset, 0)):
-                status, answer = server.request("GET", f"/v1/assets/{asset}/stage")
+                status, answer = request(server.port, "GET", f"/v1/assets/{asset}/stage")
                 sequence = (orjson.loads(answer).get("assessment") or {}).get("sequence", 0)
                 if status != 200 or sequence != acknowledged[asset] + setup:
                     mismatches.append(
