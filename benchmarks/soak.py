@@ -321,6 +321,7 @@ class ClientPlan:
     rate_per_gateway: float = 0.0  # requests/s, open loop
     offsets_s: list[float] = field(default_factory=list)  # first send of each gateway after the start
     bank_seed: int = 0
+    tag: str = ""  # prefix of the reading ids, so that a phase reusing assets never repeats an id
 
 
 def _gateway_thread(
@@ -388,7 +389,7 @@ def client_process(
 ) -> None:
     """A client process: simulate its windows, wait for the start, drive its gateways, report."""
     bank = Bank.simulate(plan.bank_seed)
-    gateways = [Gateway(spec, bank, wall0, mono0) for spec in plan.gateways]
+    gateways = [Gateway(spec, bank, wall0, mono0, tag=plan.tag) for spec in plan.gateways]
     records: queue.SimpleQueue[tuple[Any, ...]] = queue.SimpleQueue()
     transport_errors: Counter[str] = Counter()
     unsent: list[int] = []
@@ -842,6 +843,12 @@ def main() -> int:
     )
     parser.add_argument("--ramp-step", type=float, default=20.0, help="seconds per ramp step (default 20)")
     parser.add_argument(
+        "--ramp-warmup",
+        type=float,
+        default=40.0,
+        help="closed-loop load on the ramp's assets before the ramp, not counted [s] (default 40; 0: none)",
+    )
+    parser.add_argument(
         "--clients", type=int, default=16, help="gateways (threads, 2 assets each) in the soak (default 16)"
     )
     parser.add_argument("--client-processes", type=int, default=2, help="client processes (default 2)")
@@ -893,12 +900,43 @@ def main() -> int:
         }
         ramp: list[dict[str, Any]] = []
         if args.rate is None:
-            for step, concurrency in enumerate(int(c) for c in args.ramp.split(",")):
-                specs = create_gateways(
-                    server, f"{prefix}-ramp{concurrency}", concurrency, 600.0, args.seed + step, wall0, mono0
+            concurrencies = [int(c) for c in args.ramp.split(",")]
+            # One set of ramp assets, warmed up first: a step then meets assets in their steady state
+            # (histories long enough for full /history pages, classifiers past warming up), as the
+            # soak's assets are for most of the soak. Fresh assets per step made the ramp overstate
+            # what one worker sustains (measured: 7 ms of server CPU per request against 8-12 ms).
+            ramp_specs = create_gateways(
+                server, f"{prefix}-ramp", max(concurrencies), 600.0, args.seed + 50, wall0, mono0
+            )
+            if args.ramp_warmup > 0:
+                warm_plans = [
+                    ClientPlan(
+                        server.port, part, "closed", args.ramp_warmup, bank_seed=args.seed + 90 + i, tag="w"
+                    )
+                    for i, part in enumerate(split(ramp_specs, min(args.client_processes, len(ramp_specs))))
+                ]
+                run_phase(
+                    warm_plans,
+                    server,
+                    wall0,
+                    mono0,
+                    rss_every_s=args.rss_every,
+                    minute_lines=False,
+                    progress=not args.no_progress,
+                    label="ramp warm-up",
                 )
+                print(f"ramp warm-up: {args.ramp_warmup:.0f} s closed loop on the ramp's assets", flush=True)
+            for step, concurrency in enumerate(concurrencies):
+                specs = ramp_specs[:concurrency]
                 plans = [
-                    ClientPlan(server.port, part, "closed", args.ramp_step, bank_seed=args.seed + 100 + i)
+                    ClientPlan(
+                        server.port,
+                        part,
+                        "closed",
+                        args.ramp_step,
+                        bank_seed=args.seed + 100 + i,
+                        tag=f"r{step}",
+                    )
                     for i, part in enumerate(split(specs, min(args.client_processes, concurrency)))
                 ]
                 phase = run_phase(
