@@ -908,38 +908,13 @@ def main() -> int:
             ramp_specs = create_gateways(
                 server, f"{prefix}-ramp", max(concurrencies), 600.0, args.seed + 50, wall0, mono0
             )
-            if args.ramp_warmup > 0:
-                warm_plans = [
-                    ClientPlan(
-                        server.port, part, "closed", args.ramp_warmup, bank_seed=args.seed + 90 + i, tag="w"
-                    )
-                    for i, part in enumerate(split(ramp_specs, min(args.client_processes, len(ramp_specs))))
-                ]
-                run_phase(
-                    warm_plans,
-                    server,
-                    wall0,
-                    mono0,
-                    rss_every_s=args.rss_every,
-                    minute_lines=False,
-                    progress=not args.no_progress,
-                    label="ramp warm-up",
-                )
-                print(f"ramp warm-up: {args.ramp_warmup:.0f} s closed loop on the ramp's assets", flush=True)
-            for step, concurrency in enumerate(concurrencies):
-                specs = ramp_specs[:concurrency]
+
+            def closed_loop(specs: list[GatewaySpec], seconds: float, tag: str, label: str) -> PhaseResult:
                 plans = [
-                    ClientPlan(
-                        server.port,
-                        part,
-                        "closed",
-                        args.ramp_step,
-                        bank_seed=args.seed + 100 + i,
-                        tag=f"r{step}",
-                    )
-                    for i, part in enumerate(split(specs, min(args.client_processes, concurrency)))
+                    ClientPlan(server.port, part, "closed", seconds, bank_seed=args.seed + 100 + i, tag=tag)
+                    for i, part in enumerate(split(specs, min(args.client_processes, len(specs))))
                 ]
-                phase = run_phase(
+                return run_phase(
                     plans,
                     server,
                     wall0,
@@ -947,7 +922,15 @@ def main() -> int:
                     rss_every_s=args.rss_every,
                     minute_lines=False,
                     progress=not args.no_progress,
-                    label=f"ramp {concurrency}",
+                    label=label,
+                )
+
+            if args.ramp_warmup > 0:
+                closed_loop(ramp_specs, args.ramp_warmup, "w", "ramp warm-up")
+                print(f"ramp warm-up: {args.ramp_warmup:.0f} s closed loop on the ramp's assets", flush=True)
+            for step, concurrency in enumerate(concurrencies):
+                phase = closed_loop(
+                    ramp_specs[:concurrency], args.ramp_step, f"r{step}", f"ramp {concurrency}"
                 )
                 warm = min(3.0, args.ramp_step / 4)
                 done = phase.records[:, 5]
