@@ -56,6 +56,7 @@ from sqlalchemy.engine import make_url
 
 from models.features.vibration import vibration_features
 from service.db import migrate
+from service.db.engine import libpq_params
 
 SAMPLE_RATE_HZ = 25_600.0
 SAMPLES = 25_600
@@ -385,15 +386,7 @@ def scratch_postgres(admin_url: str) -> Iterator[tuple[str, Callable[[], float]]
     """A new empty PostgreSQL database on the server of ``admin_url``, dropped afterwards."""
     url = make_url(admin_url)
     name = f"lubmon_bench_{int(time.time())}_{os.getpid()}"
-    params: dict[str, Any] = {"dbname": url.database or "postgres", "connect_timeout": 3, "autocommit": True}
-    for key, value in (
-        ("host", url.host),
-        ("port", url.port),
-        ("user", url.username),
-        ("password", url.password),
-    ):
-        if value is not None:
-            params[key] = value
+    params: dict[str, Any] = {**libpq_params(url), "autocommit": True}
     with psycopg.connect(**params) as admin:
         admin.execute(sql.SQL("CREATE DATABASE {}").format(sql.Identifier(name)))
     try:

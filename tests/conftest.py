@@ -56,6 +56,7 @@ from sqlalchemy.engine import URL, make_url
 
 from service.app import create_app
 from service.db import migrate
+from service.db.engine import libpq_params
 from service.settings import Settings
 
 POSTGRES_ADMIN_URL_ENV = "LUBMON_TEST_POSTGRES_URL"
@@ -71,19 +72,6 @@ def in_ci() -> bool:
     return os.environ.get("CI", "").strip().lower() in ("1", "true", "yes")
 
 
-def _libpq_kwargs(url: URL) -> dict[str, str | int]:
-    kwargs: dict[str, str | int] = {"dbname": url.database or "postgres", "connect_timeout": 3}
-    for key, value in (
-        ("host", url.host),
-        ("port", url.port),
-        ("user", url.username),
-        ("password", url.password),
-    ):
-        if value is not None:
-            kwargs[key] = value
-    return kwargs
-
-
 @dataclass
 class PostgresServer:
     """The test run's handle on the PostgreSQL server: creates and drops this run's databases."""
@@ -94,7 +82,7 @@ class PostgresServer:
     counter: int = 0
 
     def _admin(self) -> psycopg.Connection[tuple[object, ...]]:
-        return psycopg.connect(**_libpq_kwargs(self.admin_url), autocommit=True)  # type: ignore[arg-type]
+        return psycopg.connect(**libpq_params(self.admin_url), autocommit=True)  # type: ignore[arg-type]
 
     def url_of(self, name: str) -> str:
         return self.admin_url.set(database=name).render_as_string(hide_password=False)
@@ -141,7 +129,7 @@ def postgres_server() -> Iterator[PostgresServer]:
     """This run's PostgreSQL handle; fails under CI=true and skips elsewhere if the server is unreachable."""
     admin_url = make_url(os.environ.get(POSTGRES_ADMIN_URL_ENV, DEFAULT_POSTGRES_ADMIN_URL))
     try:
-        psycopg.connect(**_libpq_kwargs(admin_url)).close()  # type: ignore[arg-type]
+        psycopg.connect(**libpq_params(admin_url)).close()  # type: ignore[arg-type]
     except psycopg.OperationalError as exc:
         message = f"PostgreSQL at {admin_url.render_as_string(hide_password=True)} is unreachable: {exc}"
         if in_ci():

@@ -145,3 +145,25 @@ def _create_sqlite_engine(url: URL, *, busy_timeout_s: float, foreign_keys: bool
         connection.exec_driver_sql(f"BEGIN {mode}")
 
     return engine
+
+
+def libpq_params(url: URL, *, connect_timeout_s: int = 3) -> dict[str, str | int]:
+    """Keyword arguments of ``psycopg.connect`` for a PostgreSQL SQLAlchemy URL.
+
+    For work on the server itself rather than through an engine: creating or dropping a database, which
+    PostgreSQL refuses inside a transaction. The database defaults to ``postgres``; absent parts of the
+    URL are left to libpq's defaults.
+    """
+    params: dict[str, str | int] = {
+        "dbname": url.database or "postgres",
+        "connect_timeout": connect_timeout_s,
+    }
+    for key, value in (
+        ("host", url.host),
+        ("port", url.port),
+        ("user", url.username),
+        ("password", url.password),
+    ):
+        if value is not None:
+            params[key] = value
+    return params
