@@ -27,13 +27,10 @@ from __future__ import annotations
 import functools
 import hashlib
 import logging
-import multiprocessing
 import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime, timedelta
 from typing import Any
@@ -48,6 +45,7 @@ from service.db.group_commit import GroupCommitter
 from service.db.session import SessionFactories
 from service.db.tables import Asset, AssetEvent, RawWindow
 from service.errors import IDEMPOTENCY_CONFLICT, READING_IN_FUTURE, READING_TOO_LATE, ProblemError
+from service.feature_workers import FeatureProcesses
 from service.features import ComputedReading
 from service.metrics import Metrics
 from service.positions import (
@@ -160,41 +158,27 @@ class Pipeline:
         self.clock = clock
         self.committer = GroupCommitter(sessions.write)
         self.replayer = TimelineReplayer(self.calibrations)
-        self._pool: ProcessPoolExecutor | None = None
-        self._pool_lock = threading.Lock()
+        count = settings.feature_processes
+        self._features = FeatureProcesses(count) if count > 0 else None
+        self._feature_lock = threading.Lock()
 
     def close(self) -> None:
-        """Finish the queued writes, stop the writer thread and the feature processes."""
+        """Finish the queued writes and stop the feature processes."""
         self.committer.close()
-        with self._pool_lock:
-            pool, self._pool = self._pool, None
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+        if self._features is not None:
+            self._features.close()
 
     def compute(self, task: Callable[[], ComputedReading]) -> ComputedReading:
         """Run a feature computation, in a feature process when ``LUBMON_FEATURE_PROCESSES`` > 0.
 
-        A pool whose process died is replaced, and the computation runs once more in this thread.
+        In this process, one computation runs at a time: the features hold the GIL nearly all the time,
+        and several threads computing at once only trade it back and forth (every numpy call releases
+        and retakes it), which cost about 10 % of a worker's CPU with four concurrent clients.
         """
-        if self.settings.feature_processes <= 0:
-            return task()
-        with self._pool_lock:
-            if self._pool is None:
-                # spawn, not fork: the worker runs threads, and forking a threaded process is unsafe.
-                self._pool = ProcessPoolExecutor(
-                    max_workers=self.settings.feature_processes,
-                    mp_context=multiprocessing.get_context("spawn"),
-                )
-            pool = self._pool
-        try:
-            return pool.submit(task).result()
-        except BrokenProcessPool:
-            logger.warning("a feature process died; starting a new pool")
-            with self._pool_lock:
-                if self._pool is pool:
-                    self._pool = None
-            pool.shutdown(wait=False, cancel_futures=True)
-            return task()
+        if self._features is None:
+            with self._feature_lock:
+                return task()
+        return self._features.run(task)
 
     # -- checks ---------------------------------------------------------------------------------
 

@@ -4,9 +4,12 @@ A commit is the expensive part of a small write: SQLite in WAL mode with ``synch
 log to disk on every commit (1.7 ms on this machine when it is quiet, several times that under load),
 and it holds the database's only write lock meanwhile, so one commit per request caps the ingest rate
 whatever the number of threads or workers. Here each request hands its database work to
-:meth:`GroupCommitter.run` and waits; one writer thread per process takes every unit waiting, runs each
-in its own SAVEPOINT inside one transaction (a unit alone in its group needs none), commits once, and
-only then wakes the requests.
+:meth:`GroupCommitter.run`. The first request to arrive while no group is being written becomes the
+leader: in its own thread it takes every unit waiting (its own first), runs each in its own SAVEPOINT
+inside one transaction (a unit alone in its group needs none), commits once, and only then wakes the
+requests of the group. Units that arrived meanwhile wait; the leader hands the lead to the first of
+them, whose thread writes the next group. No thread of its own does the writing, so a request that finds
+no one writing costs no hand-off to another thread and back.
 
 Each request's effect is still all or nothing: a unit that raises is rolled back to its savepoint and
 gets its own error, the others go on. If the commit itself fails, every unit of the group gets that
@@ -21,7 +24,6 @@ one asset keep their arrival order.
 from __future__ import annotations
 
 import logging
-import queue
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -39,15 +41,13 @@ class _Unit(Generic[T]):
     key: str
     work: Callable[[Session], T]
     done: threading.Event = field(default_factory=threading.Event)
+    finished: bool = False  # set by the leader that wrote it, before ``done``
     result: T | None = None
     error: BaseException | None = None
 
 
-_STOP: Final = object()
-
-
 class GroupCommitter:
-    """Runs write units in shared transactions on one writer thread, started on first use.
+    """Runs write units in shared transactions, each group written by the thread of one of its requests.
 
     Parameters
     ----------
@@ -60,11 +60,17 @@ class GroupCommitter:
     def __init__(self, write_sessions: sessionmaker[Session], *, max_group: int = DEFAULT_MAX_GROUP) -> None:
         self._sessions = write_sessions
         self._max_group = max_group
-        self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
-        self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
+        self._waiting: list[_Unit[Any]] = []
+        self._leading = False  # a thread is writing a group
+        self._idle = threading.Condition(self._lock)
         self.groups = 0
         self.units = 0
+
+    def pending(self) -> int:
+        """How many units wait for the group being written to finish."""
+        with self._lock:
+            return len(self._waiting)
 
     def run(self, key: str, work: Callable[[Session], T]) -> T:
         """Run ``work(session)`` in the next group transaction and return its result after the commit.
@@ -73,48 +79,40 @@ class GroupCommitter:
         commit, are raised here.
         """
         unit: _Unit[T] = _Unit(key, work)
-        self._ensure_started()
-        self._queue.put(unit)
-        unit.done.wait()
+        with self._lock:
+            self._waiting.append(unit)
+            lead = not self._leading
+            self._leading = True
+        if not lead:
+            unit.done.wait()
+        if not unit.finished:  # woken to lead (or leading from the start): write the next group
+            self._lead()
         if unit.error is not None:
             raise unit.error
         return unit.result  # type: ignore[return-value]
 
     def close(self, timeout_s: float = 30.0) -> None:
-        """Stop the writer thread after the units already queued."""
-        with self._lock:
-            thread, self._thread = self._thread, None
-        if thread is not None:
-            self._queue.put(_STOP)
-            thread.join(timeout_s)
+        """Wait until the groups queued so far are written (their requests' threads write them)."""
+        with self._idle:
+            self._idle.wait_for(lambda: not self._leading, timeout_s)
 
-    def _ensure_started(self) -> None:
-        if self._thread is not None:
-            return
+    def _lead(self) -> None:
+        """Write one group of the waiting units, then hand the lead to the first unit still waiting."""
         with self._lock:
-            if self._thread is None:
-                self._thread = threading.Thread(target=self._loop, name="lubmon-group-commit", daemon=True)
-                self._thread.start()
-
-    def _loop(self) -> None:
-        while True:
-            first = self._queue.get()
-            if first is _STOP:
-                return
-            units: list[_Unit[Any]] = [first]
-            stop = False
-            while len(units) < self._max_group:
-                try:
-                    more = self._queue.get_nowait()
-                except queue.Empty:
-                    break
-                if more is _STOP:
-                    stop = True
-                    break
-                units.append(more)
+            units, self._waiting = self._waiting[: self._max_group], self._waiting[self._max_group :]
+        try:
             self._apply(sorted(units, key=lambda unit: unit.key))  # stable: arrival order per key
-            if stop:
-                return
+        finally:
+            with self._lock:
+                successor = self._waiting[0] if self._waiting else None
+                self._leading = successor is not None
+                if successor is None:
+                    self._idle.notify_all()
+            for unit in units:
+                unit.finished = True
+                unit.done.set()
+            if successor is not None:
+                successor.done.set()  # it is not finished: its thread leads the next group
 
     def _apply(self, units: list[_Unit[Any]]) -> None:
         try:
@@ -140,5 +138,3 @@ class GroupCommitter:
         finally:
             self.groups += 1
             self.units += len(units)
-            for unit in units:
-                unit.done.set()

@@ -16,6 +16,7 @@ from typing import Any, TypeVar, cast
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
+from service.db.direct import DirectStatement
 from service.db.repositories import AssetNotFoundError
 from service.db.tables import (
     Assessment,
@@ -161,9 +162,8 @@ def delete_assessments_from(session: Session, *, asset_id: str, start: Position)
 
 
 def insert_assessments(session: Session, rows: Sequence[dict[str, Any]]) -> None:
-    """Insert assessment rows (Core executemany: no ORM objects for a recomputation's rows)."""
-    if rows:
-        session.execute(_INSERT_ASSESSMENTS, list(rows))
+    """Insert assessment rows (one executemany on the driver: no ORM objects for a recomputation's rows)."""
+    _INSERT_ASSESSMENTS.execute_many(session, rows)
 
 
 def latest_assessment(session: Session, *, asset_id: str) -> Assessment | None:
@@ -271,8 +271,8 @@ _TIMELINE = (
     .select_from(_states_table.join(_assets_table, _assets.asset_id == _states.asset_id))
     .where(_states.asset_id == sa.bindparam("asset_id"))
 )
-_TIMELINE_LOCKED = _TIMELINE.with_for_update(of=_states_table)
-_SAVE_TIMELINE = (
+_TIMELINE_LOCKED = DirectStatement(_TIMELINE.with_for_update(of=_states_table))
+_SAVE_TIMELINE = DirectStatement(
     sa.update(_states_table)
     .where(_states.asset_id == sa.bindparam("key"))
     .values(
@@ -284,25 +284,29 @@ _SAVE_TIMELINE = (
         updated_at=sa.bindparam("updated_at"),
     )
 )
-_HEAD_AND_STORED = (
-    sa.select(
-        _states.head_measured_at,
-        _states.head_order_key,
-        _readings.reading_id,
-        _readings.body_sha256,
-        _readings.response,
-    )
-    .select_from(
-        _states_table.outerjoin(
-            _readings_table,
-            sa.and_(
-                _readings.asset_id == _states.asset_id,
-                _readings.reading_id.in_(sa.bindparam("ids", expanding=True)),
-            ),
+
+
+def _head_and_stored(reading_ids: Any) -> sa.Select[Any]:
+    return (
+        sa.select(
+            _states.head_measured_at,
+            _states.head_order_key,
+            _readings.reading_id,
+            _readings.body_sha256,
+            _readings.response,
         )
+        .select_from(
+            _states_table.outerjoin(
+                _readings_table,
+                sa.and_(_readings.asset_id == _states.asset_id, reading_ids),
+            )
+        )
+        .where(_states.asset_id == sa.bindparam("asset_id"))
     )
-    .where(_states.asset_id == sa.bindparam("asset_id"))
-)
+
+
+_HEAD_AND_STORED = _head_and_stored(_readings.reading_id.in_(sa.bindparam("ids", expanding=True)))
+_HEAD_AND_STORED_ONE = DirectStatement(_head_and_stored(_readings.reading_id == sa.bindparam("reading_id")))
 
 
 def _latest_of(kind: str) -> sa.Subquery:
@@ -321,15 +325,15 @@ def _latest_of(kind: str) -> sa.Subquery:
 
 
 _film, _roughness = _latest_of("film"), _latest_of("roughness")
-_LATEST_CONTEXTS = sa.union_all(sa.select(*_film.c), sa.select(*_roughness.c))
-_INSERT_READINGS = sa.insert(_readings_table).returning(_readings.id, sort_by_parameter_order=True)
+_LATEST_CONTEXTS = DirectStatement(sa.union_all(sa.select(*_film.c), sa.select(*_roughness.c)))
+_INSERT_READING = DirectStatement(sa.insert(_readings_table).returning(_readings.id))
 _SET_RESPONSE = (
     sa.update(_readings_table)
     .where(_readings.id == sa.bindparam("pk"))
     .values(response=sa.bindparam("response"))
 )
-_INSERT_ASSESSMENTS = sa.insert(cast(sa.Table, Assessment.__table__))
-_SPECTRUM_IF_LATER = (
+_INSERT_ASSESSMENTS = DirectStatement(sa.insert(cast(sa.Table, Assessment.__table__)))
+_SPECTRUM_IF_LATER = DirectStatement(
     sa.update(_spectra_table)
     .where(
         _spectra.asset_id == sa.bindparam("key"),
@@ -396,10 +400,10 @@ def _timeline(asset_id: str, row: Any) -> TimelineHead:
 def lock_timeline(session: Session, *, asset_id: str) -> TimelineHead:
     """The asset's timeline head, its state row locked until the transaction ends (PostgreSQL
     ``SELECT ... FOR UPDATE``; on SQLite the ``BEGIN IMMEDIATE`` write lock already serialises writers)."""
-    row = session.execute(_TIMELINE_LOCKED, {"asset_id": asset_id}).first()
-    if row is None:
+    rows, _ = _TIMELINE_LOCKED.execute(session, {"asset_id": asset_id})
+    if not rows:
         raise AssetNotFoundError(asset_id)
-    return _timeline(asset_id, row)
+    return _timeline(asset_id, rows[0])
 
 
 def head_and_stored_readings(
@@ -408,7 +412,12 @@ def head_and_stored_readings(
     """The asset's timeline head, and the body hash and first answer of its stored readings with any of
     ``reading_ids``, in one statement and without a lock (the early checks before the features are
     computed); raises AssetNotFoundError for an unknown asset."""
-    rows = session.execute(_HEAD_AND_STORED, {"asset_id": asset_id, "ids": sorted(set(reading_ids))}).all()
+    ids = sorted(set(reading_ids))
+    rows: Sequence[Any]
+    if len(ids) == 1:
+        rows, _ = _HEAD_AND_STORED_ONE.execute(session, {"asset_id": asset_id, "reading_id": ids[0]})
+    else:
+        rows = session.execute(_HEAD_AND_STORED, {"asset_id": asset_id, "ids": ids}).all()
     if not rows:
         raise AssetNotFoundError(asset_id)
     first = rows[0]
@@ -433,8 +442,8 @@ def save_timeline(
     current_stage: str | None,
 ) -> None:
     """Store the state after the last timeline item, the last sequence number and the head."""
-    session.execute(
-        _SAVE_TIMELINE,
+    _SAVE_TIMELINE.execute(
+        session,
         {
             "key": asset_id,
             "state": state,
@@ -451,8 +460,8 @@ def latest_contexts_at(
     session: Session, *, asset_id: str, at_or_before: Position
 ) -> dict[str, ContextReading]:
     """The last usable film and roughness readings at or before a position, by kind (one statement)."""
-    rows = session.execute(
-        _LATEST_CONTEXTS,
+    rows, _ = _LATEST_CONTEXTS.execute(
+        session,
         {"asset_id": asset_id, "measured_at": at_or_before.measured_at, "order_key": at_or_before.order_key},
     )
     return {
@@ -464,8 +473,8 @@ def latest_contexts_at(
 
 
 def insert_readings(session: Session, rows: Sequence[dict[str, Any]]) -> list[int]:
-    """Insert readings (Core, one statement); their ids in the order given."""
-    return [int(pk) for pk in session.scalars(_INSERT_READINGS, list(rows))]
+    """Insert readings (on the driver, one statement each); their ids in the order given."""
+    return [int(_INSERT_READING.execute(session, row)[0][0].id) for row in rows]
 
 
 def set_reading_responses(session: Session, responses: dict[int, dict[str, Any]]) -> None:
@@ -476,7 +485,7 @@ def set_reading_responses(session: Session, responses: dict[int, dict[str, Any]]
 def keep_latest_spectrum(session: Session, *, asset_id: str, values: dict[str, Any]) -> None:
     """Store a window's spectrum as the asset's latest unless a later window's is stored already."""
     now = datetime.now(UTC)
-    if session.execute(_SPECTRUM_IF_LATER, {"key": asset_id, **values, "updated_at": now}).rowcount:  # type: ignore[attr-defined]
+    if _SPECTRUM_IF_LATER.execute(session, {"key": asset_id, **values, "updated_at": now})[1]:
         return
     exists = session.execute(sa.select(_spectra.asset_id).where(_spectra.asset_id == asset_id)).first()
     if exists is None:

@@ -70,7 +70,7 @@ def run_group(committer: GroupCommitter, units: list[tuple[str, Any]]) -> list[A
     threads = [threading.Thread(target=submit, args=(i, key, work)) for i, (key, work) in enumerate(units)]
     for thread in threads:
         thread.start()
-    while committer._queue.qsize() < len(units):  # all queued behind the holder
+    while committer.pending() < len(units):  # all queued behind the holder
         threading.Event().wait(0.01)
     groups_before = committer.groups
     release.set()

@@ -1,0 +1,224 @@
+"""Core statements run straight on the DB-API cursor: the write path's hot statements without SQLAlchemy's
+per-execution machinery.
+
+A cached Core statement still costs about 100 us of Python per execution in SQLAlchemy (execution
+context, event dispatch, result wrapping), against under 10 us for the driver itself, and every vibration
+window runs about eight of them. :class:`DirectStatement` compiles a statement once per dialect with
+SQLAlchemy's own compiler and keeps, for each bound parameter and each result column, the type's own
+bind or result processor (``TypeEngine.dialect_impl(dialect).bind_processor``), so values go in and come
+back exactly as SQLAlchemy would convert them: UTC times as SQLite text, JSON through the engine's
+serializer, and so on. It runs on the DB-API connection of the session's current transaction, so it
+takes part in that transaction (savepoints, commit and rollback stay the session's).
+
+Driver errors are raised as SQLAlchemy's own exception classes (``DBAPIError.instance``), so callers
+catch :class:`sqlalchemy.exc.IntegrityError` as before; a lost connection is invalidated in the pool, as
+SQLAlchemy does for its own statements.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Final, cast
+
+import sqlalchemy as sa
+from sqlalchemy.engine import Connection, Dialect
+from sqlalchemy.orm import Session
+
+Processor = Callable[[Any], Any] | None
+
+
+@dataclass(frozen=True, slots=True)
+class _Plan:
+    sql: str
+    positional: bool
+    order: tuple[str, ...]  # bind names in placeholder order (positional paramstyles)
+    binds: tuple[tuple[str, Processor], ...]  # the caller's parameters
+    fixed: tuple[tuple[str, Any], ...]  # literal values in the statement, converted already
+    selected: tuple[sa.types.TypeEngine[Any], ...]  # result column types
+    row: Callable[..., tuple[Any, ...]]  # a named tuple of the result columns
+    defaults: tuple[tuple[str, Callable[[], Any]], ...]  # insert columns filled from Python defaults
+
+
+def _bind_processor(type_: sa.types.TypeEngine[Any], dialect: Dialect) -> Processor:
+    return type_.dialect_impl(dialect).bind_processor(dialect)
+
+
+def _result_processor(type_: sa.types.TypeEngine[Any], dialect: Dialect, type_code: Any) -> Processor:
+    return type_.dialect_impl(dialect).result_processor(dialect, type_code)
+
+
+def _python_defaults(statement: Any, given: Sequence[str]) -> tuple[tuple[str, Callable[[], Any]], ...]:
+    """Scalar Python-side column defaults (``default=utc_now``) of an INSERT for the columns not given."""
+    table = getattr(statement, "table", None)
+    if not isinstance(statement, sa.Insert) or table is None:
+        return ()
+    found = []
+    for column in table.columns:
+        default = column.default
+        if column.key in given or default is None or not getattr(default, "is_callable", False):
+            continue
+        call = default.arg  # SQLAlchemy wraps it to take an execution context, which ours ignore
+        found.append((column.key, lambda call=call: call(None)))
+    return tuple(found)
+
+
+class DirectStatement:
+    """A Core statement compiled once per dialect (and, for an INSERT, per set of given columns) and
+    executed on the raw DB-API cursor of a session's transaction.
+
+    Parameters
+    ----------
+    statement : sqlalchemy.sql.Executable
+        A statement with named ``bindparam`` parameters and no expanding (``IN``) ones.
+    """
+
+    def __init__(self, statement: Any) -> None:
+        self.statement = statement
+        self._plans: dict[tuple[str, tuple[str, ...]], _Plan] = {}
+        # Result processors depend on the driver's type codes (PostgreSQL numeric OIDs), so they are
+        # made from the first result's cursor description.
+        self._results: dict[str, tuple[Processor, ...]] = {}
+
+    def _plan(self, dialect: Dialect, keys: tuple[str, ...]) -> _Plan:
+        cache_key = (dialect.name, keys)
+        plan = self._plans.get(cache_key)
+        if plan is not None:
+            return plan
+        defaults = _python_defaults(self.statement, keys)
+        column_keys = None
+        if isinstance(self.statement, sa.Insert):
+            column_keys = [*keys, *(name for name, _ in defaults)]
+        compiled = self.statement.compile(dialect=dialect, column_keys=column_keys)
+        binds, fixed = {}, {}
+        for bind, name in compiled.bind_names.items():
+            process = _bind_processor(bind.type, dialect)
+            if bind.required or bind.callable is not None or bind.value is None:
+                binds[name] = process
+            else:  # a literal such as ``kind = 'film'`` or ``LIMIT 1``
+                value = bind.effective_value
+                fixed[name] = value if process is None else process(value)
+        selected = getattr(self.statement, "selected_columns", None)
+        if selected is None:
+            selected = getattr(self.statement, "_returning", ()) or ()
+        row = namedtuple("Row", [column.key for column in selected], rename=True)  # type: ignore[misc]
+        plan = _Plan(
+            sql=compiled.string,
+            positional=bool(compiled.positional),
+            order=tuple(compiled.positiontup or ()),
+            binds=tuple(binds.items()),
+            fixed=tuple(fixed.items()),
+            selected=tuple(column.type for column in selected),
+            row=row,
+            defaults=defaults,
+        )
+        self._plans[cache_key] = plan
+        return plan
+
+    @staticmethod
+    def _parameters(plan: _Plan, values: Mapping[str, Any]) -> Any:
+        if plan.defaults:
+            values = {**values, **{name: make() for name, make in plan.defaults if name not in values}}
+        converted = dict(plan.fixed)
+        for name, process in plan.binds:
+            value = values[name]
+            converted[name] = value if process is None or value is None else process(value)
+        if plan.positional:
+            return tuple(converted[name] for name in plan.order)
+        return converted
+
+    def _rows(self, plan: _Plan, dialect: Dialect, cursor: Any) -> list[Any]:
+        rows = cursor.fetchall()
+        results = self._results.get(dialect.name)
+        if results is None:
+            results = tuple(
+                _result_processor(type_, dialect, column[1])
+                for type_, column in zip(plan.selected, cursor.description, strict=True)
+            )
+            self._results[dialect.name] = results
+        return [
+            plan.row(
+                *(
+                    value if process is None or value is None else process(value)
+                    for process, value in zip(results, row, strict=True)
+                )
+            )
+            for row in rows
+        ]
+
+    def execute(self, session: Session, values: Mapping[str, Any]) -> tuple[list[Any], int]:
+        """Run once with ``values``: the rows it returned (converted, as named tuples) and its rowcount."""
+        connection = _connection(session)
+        plan = self._plan(connection.dialect, tuple(values) if isinstance(self.statement, sa.Insert) else ())
+        parameters = self._parameters(plan, values)
+        cursor = _cursor(connection)
+        try:
+            cursor.execute(plan.sql, parameters)
+            rows = self._rows(plan, connection.dialect, cursor) if cursor.description is not None else []
+            return rows, int(cursor.rowcount)
+        except Exception as exc:
+            raise _translated(connection, plan.sql, parameters, exc) from exc
+        finally:
+            cursor.close()
+
+    def execute_many(self, session: Session, rows: Sequence[Mapping[str, Any]]) -> None:
+        """Run once per row (``executemany``); every row has the same keys."""
+        if not rows:
+            return
+        connection = _connection(session)
+        plan = self._plan(connection.dialect, tuple(rows[0]) if isinstance(self.statement, sa.Insert) else ())
+        parameters = [self._parameters(plan, row) for row in rows]
+        cursor = _cursor(connection)
+        try:
+            cursor.executemany(plan.sql, parameters)
+        except Exception as exc:
+            raise _translated(connection, plan.sql, parameters, exc) from exc
+        finally:
+            cursor.close()
+
+
+_CONNECTION_KEY: Final = "lubmon.direct.connection"
+
+
+def _connection(session: Session) -> Connection:
+    """The session's connection for its innermost transaction, remembered in ``session.info``:
+    ``Session.connection()`` walks the transaction's state machine on every call.
+
+    The key is the innermost transaction, savepoints included, because asking a new nested
+    transaction for its connection is what emits its SAVEPOINT: with the root transaction as the key, a
+    unit's statements would run outside its savepoint and survive its rollback.
+    """
+    found = session.info.get(_CONNECTION_KEY)
+    current = _innermost(session)
+    if current is not None and found is not None and found[0] is current:
+        return cast(Connection, found[1])
+    connection = session.connection()
+    session.info[_CONNECTION_KEY] = (_innermost(session), connection)
+    return connection
+
+
+def _innermost(session: Session) -> Any:
+    return session.get_nested_transaction() or session.get_transaction()
+
+
+def _cursor(connection: Connection) -> Any:
+    return cast(Any, connection.connection.dbapi_connection).cursor()
+
+
+def _translated(connection: Connection, sql: str, parameters: Any, exc: Exception) -> Exception:
+    """The SQLAlchemy exception for a driver error (invalidating a lost connection); others unchanged."""
+    dialect = connection.dialect
+    dbapi = dialect.loaded_dbapi
+    if not isinstance(exc, dbapi.Error):
+        return exc
+    raw = connection.connection.dbapi_connection
+    lost = dialect.is_disconnect(exc, raw, None)
+    if lost:
+        connection.invalidate(exc)
+    return cast(
+        Exception,
+        sa.exc.DBAPIError.instance(
+            sql, parameters, exc, dbapi.Error, connection_invalidated=lost, dialect=dialect
+        ),
+    )
