@@ -236,15 +236,24 @@ class Pipeline:
                 )
 
         # Cheap checks first, so that a repeat, an unknown asset or a late item costs no features.
-        with self.sessions.read() as session:
-            head, stored = timelines.head_and_stored_readings(
-                session, asset_id=asset_id, reading_ids=first_of
+        if len(first_of) == 1:
+            [only] = first_of
+            head, stored = timelines.head_and_stored_reading(
+                self.sessions.read_engine, asset_id=asset_id, reading_id=only
             )
-            self._conflicts(asset_id, items, stored, where)
-            fresh = [i for i in first_of if i not in stored]
-            if not fresh:
-                return self._repeats(items, stored)
-            self._check_lateness(session, asset_id, head, min(items[first_of[i]].position for i in fresh))
+        else:
+            with self.sessions.read() as session:
+                head, stored = timelines.head_and_stored_readings(
+                    session, asset_id=asset_id, reading_ids=first_of
+                )
+        self._conflicts(asset_id, items, stored, where)
+        fresh = [i for i in first_of if i not in stored]
+        if not fresh:
+            return self._repeats(items, stored)
+        start = min(items[first_of[i]].position for i in fresh)
+        if head is not None and start <= head:  # late: how much it would recompute needs a count
+            with self.sessions.read() as session:
+                self._check_lateness(session, asset_id, head, start)
 
         computed: dict[str, ComputedReading] = {}
         for reading_id in fresh:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from typing import Any, Final, cast
 
 import sqlalchemy as sa
-from sqlalchemy.engine import Connection, Dialect
+from sqlalchemy.engine import Connection, Dialect, Engine
 from sqlalchemy.orm import Session
 
 Processor = Callable[[Any], Any] | None
@@ -162,6 +162,33 @@ class DirectStatement:
         finally:
             cursor.close()
 
+    def query(self, engine: Engine, values: Mapping[str, Any]) -> list[Any]:
+        """Run a read-only statement outside any session, on a connection taken from the engine's pool:
+        one statement is one implicit transaction (a consistent snapshot), and the pool rolls it back
+        when the connection returns. The rows, converted, as named tuples."""
+        dialect = engine.dialect
+        plan = self._plan(dialect, ())
+        parameters = self._parameters(plan, values)
+        try:
+            connection = engine.raw_connection()
+        except dialect.loaded_dbapi.Error as exc:  # no connection (Engine.connect wraps this too)
+            lost = dialect.is_disconnect(exc, None, None)
+            raise _wrapped(dialect, plan.sql, parameters, exc, lost) from exc
+        try:
+            cursor = connection.cursor()
+            try:
+                cursor.execute(plan.sql, parameters)
+                return self._rows(plan, dialect, cursor)
+            except dialect.loaded_dbapi.Error as exc:
+                lost = dialect.is_disconnect(exc, connection.dbapi_connection, cursor)
+                if lost:
+                    connection.invalidate(exc)
+                raise _wrapped(dialect, plan.sql, parameters, exc, lost) from exc
+            finally:
+                cursor.close()
+        finally:
+            connection.close()
+
     def execute_many(self, session: Session, rows: Sequence[Mapping[str, Any]]) -> None:
         """Run once per row (``executemany``); every row has the same keys."""
         if not rows:
@@ -216,9 +243,13 @@ def _translated(connection: Connection, sql: str, parameters: Any, exc: Exceptio
     lost = dialect.is_disconnect(exc, raw, None)
     if lost:
         connection.invalidate(exc)
+    return _wrapped(dialect, sql, parameters, exc, lost)
+
+
+def _wrapped(dialect: Dialect, sql: str, parameters: Any, exc: Exception, lost: bool) -> Exception:
     return cast(
         Exception,
         sa.exc.DBAPIError.instance(
-            sql, parameters, exc, dbapi.Error, connection_invalidated=lost, dialect=dialect
+            sql, parameters, exc, dialect.loaded_dbapi.Error, connection_invalidated=lost, dialect=dialect
         ),
     )

@@ -23,6 +23,7 @@ class SessionFactories:
 
     write: sessionmaker[Session]
     read: sessionmaker[Session]
+    read_engine: Engine  # the engine of ``read``, for statements run without a session
 
 
 def session_factories(engine: Engine) -> SessionFactories:
@@ -30,7 +31,9 @@ def session_factories(engine: Engine) -> SessionFactories:
 
     ``expire_on_commit=False`` keeps loaded objects usable after the commit, for building the response.
     """
+    reader = read_only(engine)
     return SessionFactories(
         write=sessionmaker(bind=engine, expire_on_commit=False),
-        read=sessionmaker(bind=read_only(engine), expire_on_commit=False),
+        read=sessionmaker(bind=reader, expire_on_commit=False),
+        read_engine=reader,
     )

@@ -14,6 +14,7 @@ from datetime import UTC, datetime
 from typing import Any, TypeVar, cast
 
 import sqlalchemy as sa
+from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session
 
 from service.db.direct import DirectStatement
@@ -413,11 +414,20 @@ def head_and_stored_readings(
     ``reading_ids``, in one statement and without a lock (the early checks before the features are
     computed); raises AssetNotFoundError for an unknown asset."""
     ids = sorted(set(reading_ids))
-    rows: Sequence[Any]
-    if len(ids) == 1:
-        rows, _ = _HEAD_AND_STORED_ONE.execute(session, {"asset_id": asset_id, "reading_id": ids[0]})
-    else:
-        rows = session.execute(_HEAD_AND_STORED, {"asset_id": asset_id, "ids": ids}).all()
+    rows = session.execute(_HEAD_AND_STORED, {"asset_id": asset_id, "ids": ids}).all()
+    return _head_and_stored_of(asset_id, rows)
+
+
+def head_and_stored_reading(
+    engine: Engine, *, asset_id: str, reading_id: str
+) -> tuple[Position | None, dict[str, StoredItem]]:
+    """:func:`head_and_stored_readings` of one reading id, on a pooled connection without a session
+    (the early check of every single reading: a session costs more than the statement)."""
+    rows = _HEAD_AND_STORED_ONE.query(engine, {"asset_id": asset_id, "reading_id": reading_id})
+    return _head_and_stored_of(asset_id, rows)
+
+
+def _head_and_stored_of(asset_id: str, rows: Sequence[Any]) -> tuple[Position | None, dict[str, StoredItem]]:
     if not rows:
         raise AssetNotFoundError(asset_id)
     first = rows[0]
