@@ -111,3 +111,16 @@ def install_problem_openapi(app: FastAPI) -> None:
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]
+
+
+def query_parameters(model: type[BaseModel]) -> list[dict[str, Any]]:
+    """OpenAPI query parameters of ``model``'s fields, as FastAPI would document declared ones."""
+    parameters = []
+    for name, schema in model.model_json_schema()["properties"].items():
+        schema = dict(schema)
+        schema.pop("default", None)
+        parameter: dict[str, Any] = {"name": name, "in": "query", "required": False, "schema": schema}
+        if "description" in schema:
+            parameter["description"] = schema["description"]
+        parameters.append(parameter)
+    return parameters

@@ -9,17 +9,16 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Coroutine, Sequence
-from typing import Annotated, Any, Final, Literal
+from typing import Any, Final
 
 import anyio.to_thread
 import numpy as np
 import orjson
-from fastapi import APIRouter, Depends, Query, Request
+from fastapi import APIRouter, Depends, Request
 from fastapi.routing import APIRoute
 from pydantic_core import PydanticCustomError
 from starlette.responses import Response
 
-from service.db.tables import IDENTIFIER_PATTERN
 from service.dependencies import PipelineDep, SettingsDep
 from service.errors import problem_responses
 from service.features import (
@@ -30,7 +29,7 @@ from service.features import (
     window_features,
 )
 from service.metrics import Metrics
-from service.openapi import document_models, json_request_body
+from service.openapi import document_models, json_request_body, query_parameters
 from service.parsing import (
     JSON_MEDIA_TYPE,
     OCTET_STREAM,
@@ -55,6 +54,7 @@ from service.schemas.readings import (
     ReadingMeta,
     ReadingResult,
     RoughnessReading,
+    VibrationQuery,
     VibrationWindow,
 )
 from service.security import require_scope
@@ -160,9 +160,6 @@ async def _ingest(
     return await anyio.to_thread.run_sync(work)
 
 
-QUERY_DESCRIPTION = "Binary bodies only (a JSON body carries it itself)."
-
-
 @router.post(
     "/{asset_id}/vibration",
     summary="Post an accelerometer window (binary or JSON)",
@@ -176,56 +173,20 @@ QUERY_DESCRIPTION = "Binary bodies only (a JSON body carries it itself)."
     status_code=201,
     responses=_READING_RESPONSES,
     dependencies=[IngestKey],
-    openapi_extra=json_request_body(
-        VibrationWindow,
-        description="A window as JSON, or as raw samples with application/octet-stream.",
-        extra_content={OCTET_STREAM: {"schema": {"type": "string", "format": "binary"}}},
-    ),
+    openapi_extra={
+        **json_request_body(
+            VibrationWindow,
+            description="A window as JSON, or as raw samples with application/octet-stream.",
+            extra_content={OCTET_STREAM: {"schema": {"type": "string", "format": "binary"}}},
+        ),
+        "parameters": query_parameters(VibrationQuery),
+    },
 )
 async def post_vibration(
-    request: Request,
-    asset_id: str,
-    pipeline: PipelineDep,
-    settings: SettingsDep,
-    sample_rate_hz: Annotated[
-        float | None, Query(gt=0, allow_inf_nan=False, description=f"Sample rate [Hz]. {QUERY_DESCRIPTION}")
-    ] = None,
-    dtype: Annotated[
-        Literal["float32", "float64"] | None,
-        Query(description=f"Sample type (little-endian). {QUERY_DESCRIPTION}"),
-    ] = None,
-    unit: Annotated[
-        Literal["g", "m/s2"] | None,
-        Query(description=f"Unit of the samples, default m/s2. {QUERY_DESCRIPTION}"),
-    ] = None,
-    reading_id: Annotated[
-        str | None, Query(pattern=IDENTIFIER_PATTERN, description=QUERY_DESCRIPTION)
-    ] = None,
-    measured_at: Annotated[
-        str | None,
-        Query(description=f"RFC 3339 time with zone. {QUERY_DESCRIPTION}", examples=["2026-03-01T12:00:00Z"]),
-    ] = None,
-    speed_m_s: Annotated[
-        float | None, Query(allow_inf_nan=False, description=f"[m/s]. {QUERY_DESCRIPTION}")
-    ] = None,
-    load_n: Annotated[
-        float | None, Query(allow_inf_nan=False, description=f"[N]. {QUERY_DESCRIPTION}")
-    ] = None,
-    temperature_c: Annotated[
-        float | None, Query(allow_inf_nan=False, description=f"[°C]. {QUERY_DESCRIPTION}")
-    ] = None,
+    request: Request, asset_id: str, pipeline: PipelineDep, settings: SettingsDep
 ) -> Response:
     given = media_type(request)
-    query = {
-        "sample_rate_hz": sample_rate_hz,
-        "dtype": dtype,
-        "unit": unit,
-        "reading_id": reading_id,
-        "measured_at": measured_at,
-        "speed_m_s": speed_m_s,
-        "load_n": load_n,
-        "temperature_c": temperature_c,
-    }
+    query = validate(VibrationQuery, dict(request.query_params), loc=("query",)).model_dump()
     keep_raw = settings.raw_retention_s > 0
     if given == OCTET_STREAM:
         missing = [name for name in ("sample_rate_hz", "dtype", "measured_at") if query[name] is None]

@@ -5,8 +5,9 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any, Literal, Self
 
-from pydantic import ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from service.db.tables import IDENTIFIER_PATTERN
 from service.schemas.base import ApiModel
 from service.schemas.common import (
     FiniteFloat,
@@ -282,3 +283,38 @@ class BatchResult(ApiModel):
 
     items: list[ReadingResult]
     created: int = Field(description="Items stored by this request (the others were exact repeats).")
+
+
+_QUERY = "Binary bodies only (a JSON body carries it itself)."
+
+
+class VibrationQuery(BaseModel):
+    """The query string of a vibration post: a binary window's metadata (a JSON window has none).
+
+    The route validates it itself rather than declaring nine FastAPI query parameters: FastAPI inspects
+    every declared parameter's annotation anew on each request, which cost about a third of the CPU of
+    the whole request path (cProfile of an exact repeat through the ASGI app) on the binary fast path.
+    Errors are the same 422 validation errors, located at ``("query", name)``; unknown parameters are
+    ignored, as FastAPI ignores them.
+    """
+
+    model_config = ConfigDict(extra="ignore")
+
+    sample_rate_hz: float | None = Field(
+        default=None, gt=0, allow_inf_nan=False, description=f"Sample rate [Hz]. {_QUERY}"
+    )
+    dtype: Literal["float32", "float64"] | None = Field(
+        default=None, description=f"Sample type (little-endian). {_QUERY}"
+    )
+    unit: Literal["g", "m/s2"] | None = Field(
+        default=None, description=f"Unit of the samples, default m/s2. {_QUERY}"
+    )
+    reading_id: str | None = Field(default=None, pattern=IDENTIFIER_PATTERN, description=_QUERY)
+    measured_at: str | None = Field(
+        default=None,
+        description=f"RFC 3339 time with zone. {_QUERY}",
+        examples=["2026-03-01T12:00:00Z"],
+    )
+    speed_m_s: float | None = Field(default=None, allow_inf_nan=False, description=f"[m/s]. {_QUERY}")
+    load_n: float | None = Field(default=None, allow_inf_nan=False, description=f"[N]. {_QUERY}")
+    temperature_c: float | None = Field(default=None, allow_inf_nan=False, description=f"[°C]. {_QUERY}")
