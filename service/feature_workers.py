@@ -15,17 +15,20 @@ request's thread, so a crash of a feature process costs no reading.
 
 from __future__ import annotations
 
+import functools
 import logging
 import multiprocessing
+import pickle
 import queue
 import threading
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
-from typing import Any, TypeVar
+from typing import Any, Final, TypeVar
 
 logger = logging.getLogger("lubmon.features")
 T = TypeVar("T")
+_IDLE_POLL_S: Final = 0.5
 
 
 def _serve(connection: Connection) -> None:
@@ -36,11 +39,22 @@ def _serve(connection: Connection) -> None:
             task = connection.recv()
         except (EOFError, OSError):
             return
+        except Exception as exc:  # the task did not unpickle here (the message was read whole)
+            task = functools.partial(
+                _raise, RuntimeError(f"a feature process could not load its task: {exc!r}")
+            )
         try:
             answer: tuple[bool, Any] = (True, task())
         except Exception as exc:
             answer = (False, exc)
-        connection.send(answer)
+        try:
+            connection.send(answer)
+        except Exception as exc:  # the result or the error does not pickle: say so instead of dying
+            connection.send((False, RuntimeError(f"a feature process could not send its answer: {exc!r}")))
+
+
+def _raise(error: Exception) -> None:
+    raise error
 
 
 class _Process:
@@ -81,29 +95,71 @@ class FeatureProcesses:
                 self._idle.put(process)
 
     def run(self, task: Callable[[], T]) -> T:
-        """``task()`` computed in a feature process (in this thread if that process dies meanwhile)."""
+        """``task()`` computed in a feature process (in this thread if that process dies meanwhile, or
+        once the processes are closed)."""
         if not self._all:
             self._start()
-        process = self._idle.get()
+        while True:
+            with self._lock:
+                if self._closed:
+                    return task()
+            try:
+                process = self._idle.get(timeout=_IDLE_POLL_S)  # all busy: wait, but notice close()
+                break
+            except queue.Empty:
+                continue
+        healthy = False
         try:
-            process.connection.send(task)
-            ok, value = process.connection.recv()
-        except (EOFError, OSError, BrokenPipeError):
-            logger.warning("a feature process died; starting a new one")
-            self._replace(process)
+            ok, value, healthy = self._exchange(process, task)
+        finally:
+            # Every path gives the process back or replaces it: a task or an answer that does not
+            # pickle leaves the pipe in step (nothing, or all of a message, was sent), anything else (a
+            # death, an interrupt in the middle of a message) does not, so that process is replaced.
+            if healthy:
+                self._give_back(process)
+            else:
+                self._replace(process)
+        if not healthy:
             return task()
-        self._idle.put(process)
         if not ok:
             raise value
         return value  # type: ignore[no-any-return]
 
+    @staticmethod
+    def _exchange(process: _Process, task: Callable[[], Any]) -> tuple[bool, Any, bool]:
+        """(ok, result or error, whether the process is still usable) of one task."""
+        try:
+            payload = pickle.dumps(task, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception as exc:  # nothing was sent
+            return False, RuntimeError(f"a feature task could not be pickled: {exc!r}"), True
+        try:
+            process.connection.send_bytes(payload)
+            answer = process.connection.recv_bytes()
+        except (EOFError, OSError):
+            logger.warning("a feature process died; starting a new one")
+            return False, None, False
+        try:
+            ok, value = pickle.loads(answer)
+        except Exception as exc:  # read whole, so the pipe is in step
+            return False, RuntimeError(f"a feature process's answer could not be read here: {exc!r}"), True
+        return ok, value, True
+
+    def _give_back(self, process: _Process) -> None:
+        with self._lock:
+            if not self._closed:
+                self._idle.put(process)
+                return
+            self._all = [p for p in self._all if p is not process]
+        process.stop()  # closed while it computed: its holder stops it
+
     def _replace(self, dead: _Process) -> None:
         dead.stop()
         with self._lock:
+            self._all = [process for process in self._all if process is not dead]
             if self._closed:
                 return
             fresh = _Process(self._context)
-            self._all = [fresh if process is dead else process for process in self._all]
+            self._all.append(fresh)
         self._idle.put(fresh)
 
     def pids(self) -> list[int]:
@@ -112,9 +168,17 @@ class FeatureProcesses:
             return [p.process.pid for p in self._all if p.process.pid is not None]
 
     def close(self) -> None:
-        """Stop every feature process."""
+        """Stop the idle feature processes; one that is computing is stopped by its request's thread
+        when it has answered. Later computations run in the calling thread."""
         with self._lock:
             self._closed = True
-            processes, self._all = self._all, []
-        for process in processes:
+        idle = []
+        while True:
+            try:
+                idle.append(self._idle.get_nowait())
+            except queue.Empty:
+                break
+        for process in idle:
             process.stop()
+        with self._lock:
+            self._all = [process for process in self._all if process not in idle]

@@ -282,6 +282,8 @@ class Pipeline:
             if _retried:
                 raise
             return self.ingest_readings(asset_id, items, batch=batch, _retried=True)
+        if self.settings.raw_retention_s > 0 and any(item.raw is not None for item in written.news):
+            self._purge_raw_windows()
         result = written.result
         created = [
             item.reading_id in written.new_ids and first_of[item.reading_id] == i
@@ -371,6 +373,20 @@ class Pipeline:
             stored[item.reading_id] = timelines.StoredItem(item.body_sha256, body)
         return _Written(stored=stored, new_ids=set(new_ids), news=news, pks=pks, result=result, late=late)
 
+    def _purge_raw_windows(self) -> None:
+        """Delete the raw windows older than the retention, in a transaction of its own after the
+        write: it deletes rows of every asset, and inside a group (whose units lock their assets' state
+        rows in asset order) two processes' groups could wait on each other. A failure is logged and
+        left for the next window; the reading is stored already."""
+        cutoff = self.clock() - timedelta(seconds=self.settings.raw_retention_s)
+        try:
+            with self.sessions.write() as session, session.begin():
+                timelines.purge_raw_windows(session, received_before=cutoff)
+        except Exception:
+            logger.warning(
+                "purging raw windows older than %s failed; the next window retries", cutoff, exc_info=True
+            )
+
     def _conflicts(
         self,
         asset_id: str,
@@ -429,10 +445,8 @@ class Pipeline:
         retention = self.settings.raw_retention_s
         if retention <= 0:
             return
-        kept = False
         for item, pk in zip(news, pks, strict=True):
             if item.raw is not None:
-                kept = True
                 timelines.add_raw_window(
                     session,
                     window=RawWindow(
@@ -445,8 +459,6 @@ class Pipeline:
                         samples=item.raw.samples,
                     ),
                 )
-        if kept:
-            timelines.purge_raw_windows(session, received_before=received_at - timedelta(seconds=retention))
 
     # -- events and configuration ------------------------------------------------------------------
 

@@ -17,6 +17,7 @@ SQLAlchemy does for its own statements.
 
 from __future__ import annotations
 
+import functools
 from collections import namedtuple
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -49,18 +50,29 @@ def _result_processor(type_: sa.types.TypeEngine[Any], dialect: Dialect, type_co
     return type_.dialect_impl(dialect).result_processor(dialect, type_code)
 
 
-def _python_defaults(statement: Any, given: Sequence[str]) -> tuple[tuple[str, Callable[[], Any]], ...]:
-    """Scalar Python-side column defaults (``default=utc_now``) of an INSERT for the columns not given."""
-    table = getattr(statement, "table", None)
-    if not isinstance(statement, sa.Insert) or table is None:
-        return ()
-    found = []
-    for column in table.columns:
-        default = column.default
-        if column.key in given or default is None or not getattr(default, "is_callable", False):
+def _constant(value: Any) -> Any:
+    return value
+
+
+def _python_defaults(compiled: Any, given: Sequence[str]) -> tuple[tuple[str, Callable[[], Any]], ...]:
+    """The Python-side defaults SQLAlchemy computes before it executes a statement (``default=`` of an
+    INSERT's and ``onupdate=`` of an UPDATE's columns that were not given: the compiler's prefetch
+    lists), as functions giving the value. SQL-side defaults are the database's own and need nothing.
+    """
+    found: list[tuple[str, Callable[[], Any]]] = []
+    prefetch = [(column, column.default) for column in compiled.insert_prefetch] + [
+        (column, column.onupdate) for column in compiled.update_prefetch
+    ]
+    for column, default in prefetch:
+        if column.key in given or default is None:
             continue
-        call = default.arg  # SQLAlchemy wraps it to take an execution context, which ours ignore
-        found.append((column.key, lambda call=call: call(None)))
+        if default.is_callable:
+            # SQLAlchemy wraps it to take an execution context, which ours ignore.
+            found.append((column.key, functools.partial(default.arg, None)))
+        elif default.is_scalar:
+            found.append((column.key, functools.partial(_constant, default.arg)))
+        else:
+            raise ValueError(f"DirectStatement: the default of {column.key!r} is not a Python value; give it")
     return tuple(found)
 
 
@@ -76,21 +88,21 @@ class DirectStatement:
 
     def __init__(self, statement: Any) -> None:
         self.statement = statement
-        self._plans: dict[tuple[str, tuple[str, ...]], _Plan] = {}
+        # Keyed on the dialect object: two engines in one process may convert values differently
+        # (their JSON serializers, say).
+        self._plans: dict[tuple[Dialect, tuple[str, ...]], _Plan] = {}
         # Result processors depend on the driver's type codes (PostgreSQL numeric OIDs), so they are
         # made from the first result's cursor description.
-        self._results: dict[str, tuple[Processor, ...]] = {}
+        self._results: dict[Dialect, tuple[Processor, ...]] = {}
 
     def _plan(self, dialect: Dialect, keys: tuple[str, ...]) -> _Plan:
-        cache_key = (dialect.name, keys)
+        cache_key = (dialect, keys)
         plan = self._plans.get(cache_key)
         if plan is not None:
             return plan
-        defaults = _python_defaults(self.statement, keys)
-        column_keys = None
-        if isinstance(self.statement, sa.Insert):
-            column_keys = [*keys, *(name for name, _ in defaults)]
+        column_keys = list(keys) if isinstance(self.statement, sa.Insert) else None
         compiled = self.statement.compile(dialect=dialect, column_keys=column_keys)
+        defaults = _python_defaults(compiled, keys)
         binds, fixed = {}, {}
         for bind, name in compiled.bind_names.items():
             process = _bind_processor(bind.type, dialect)
@@ -123,20 +135,21 @@ class DirectStatement:
         converted = dict(plan.fixed)
         for name, process in plan.binds:
             value = values[name]
-            converted[name] = value if process is None or value is None else process(value)
+            # None goes through the processor too: a JSON column's turns it into 'null', as in SQLAlchemy.
+            converted[name] = value if process is None else process(value)
         if plan.positional:
             return tuple(converted[name] for name in plan.order)
         return converted
 
     def _rows(self, plan: _Plan, dialect: Dialect, cursor: Any) -> list[Any]:
         rows = cursor.fetchall()
-        results = self._results.get(dialect.name)
+        results = self._results.get(dialect)
         if results is None:
             results = tuple(
                 _result_processor(type_, dialect, column[1])
                 for type_, column in zip(plan.selected, cursor.description, strict=True)
             )
-            self._results[dialect.name] = results
+            self._results[dialect] = results
         return [
             plan.row(
                 *(
@@ -152,7 +165,10 @@ class DirectStatement:
         connection = _connection(session)
         plan = self._plan(connection.dialect, tuple(values) if isinstance(self.statement, sa.Insert) else ())
         parameters = self._parameters(plan, values)
-        cursor = _cursor(connection)
+        try:
+            cursor = _cursor(connection)
+        except Exception as exc:
+            raise _translated(connection, plan.sql, parameters, exc) from exc
         try:
             cursor.execute(plan.sql, parameters)
             rows = self._rows(plan, connection.dialect, cursor) if cursor.description is not None else []
@@ -167,25 +183,27 @@ class DirectStatement:
         one statement is one implicit transaction (a consistent snapshot), and the pool rolls it back
         when the connection returns. The rows, converted, as named tuples."""
         dialect = engine.dialect
-        plan = self._plan(dialect, ())
-        parameters = self._parameters(plan, values)
         try:
+            # Connect first: the first connection initialises the dialect, which the compiler reads.
             connection = engine.raw_connection()
         except dialect.loaded_dbapi.Error as exc:  # no connection (Engine.connect wraps this too)
             lost = dialect.is_disconnect(exc, None, None)
-            raise _wrapped(dialect, plan.sql, parameters, exc, lost) from exc
+            raise _wrapped(dialect, str(self.statement), values, exc, lost) from exc
         try:
-            cursor = connection.cursor()
+            plan = self._plan(dialect, ())
+            parameters = self._parameters(plan, values)
             try:
-                cursor.execute(plan.sql, parameters)
-                return self._rows(plan, dialect, cursor)
+                cursor = connection.cursor()
+                try:
+                    cursor.execute(plan.sql, parameters)
+                    return self._rows(plan, dialect, cursor)
+                finally:
+                    cursor.close()
             except dialect.loaded_dbapi.Error as exc:
-                lost = dialect.is_disconnect(exc, connection.dbapi_connection, cursor)
+                lost = dialect.is_disconnect(exc, connection.dbapi_connection, None)
                 if lost:
                     connection.invalidate(exc)
                 raise _wrapped(dialect, plan.sql, parameters, exc, lost) from exc
-            finally:
-                cursor.close()
         finally:
             connection.close()
 
@@ -196,7 +214,10 @@ class DirectStatement:
         connection = _connection(session)
         plan = self._plan(connection.dialect, tuple(rows[0]) if isinstance(self.statement, sa.Insert) else ())
         parameters = [self._parameters(plan, row) for row in rows]
-        cursor = _cursor(connection)
+        try:
+            cursor = _cursor(connection)
+        except Exception as exc:
+            raise _translated(connection, plan.sql, parameters, exc) from exc
         try:
             cursor.executemany(plan.sql, parameters)
         except Exception as exc:
@@ -212,14 +233,18 @@ def _connection(session: Session) -> Connection:
     """The session's connection for its innermost transaction, remembered in ``session.info``:
     ``Session.connection()`` walks the transaction's state machine on every call.
 
-    The key is the innermost transaction, savepoints included, because asking a new nested
+    A transaction that is no longer active (a failed flush ends it) is asked again, so that the
+    statement fails as SQLAlchemy's would instead of running outside any transaction. The key is the
+    innermost transaction, savepoints included, because asking a new nested
     transaction for its connection is what emits its SAVEPOINT: with the root transaction as the key, a
     unit's statements would run outside its savepoint and survive its rollback.
     """
     found = session.info.get(_CONNECTION_KEY)
     current = _innermost(session)
-    if current is not None and found is not None and found[0] is current:
+    if current is not None and current.is_active and found is not None and found[0] is current:
         return cast(Connection, found[1])
+    # Not remembered, or the transaction is no longer usable: ask the session, which raises what
+    # SQLAlchemy raises for it (PendingRollbackError after a failed flush, say).
     connection = session.connection()
     session.info[_CONNECTION_KEY] = (_innermost(session), connection)
     return connection

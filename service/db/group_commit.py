@@ -42,6 +42,7 @@ class _Unit(Generic[T]):
     work: Callable[[Session], T]
     done: threading.Event = field(default_factory=threading.Event)
     finished: bool = False  # set by the leader that wrote it, before ``done``
+    ran: bool = False  # its work returned (its result is set)
     result: T | None = None
     error: BaseException | None = None
 
@@ -109,6 +110,8 @@ class GroupCommitter:
                 if successor is None:
                     self._idle.notify_all()
             for unit in units:
+                if not unit.ran and unit.error is None:  # the group failed before this unit ran
+                    unit.error = RuntimeError("the write could not be run; nothing of it was stored")
                 unit.finished = True
                 unit.done.set()
             if successor is not None:
@@ -122,11 +125,13 @@ class GroupCommitter:
                     # transaction (only its own work) is rolled back below. Saves two statements, each
                     # compiled anew, on every request that arrives when no other is waiting.
                     units[0].result = units[0].work(session)
+                    units[0].ran = True
                     return
                 for unit in units:
                     try:
                         with session.begin_nested():
                             unit.result = unit.work(session)
+                            unit.ran = True
                     except Exception as exc:  # the unit's own failure: its savepoint is rolled back
                         unit.error = exc
         except BaseException as exc:  # the transaction or its commit failed: nothing of it is stored

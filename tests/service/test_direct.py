@@ -155,10 +155,6 @@ def _failing_unit(session: Any) -> None:
         raise RuntimeError("the unit fails after its insert")
 
 
-def _exit_now() -> None:
-    os._exit(3)
-
-
 def test_feature_processes_compute_raise_and_survive_a_crash(make_window: Any) -> None:
     window = make_window().astype(np.float32)
     processes = FeatureProcesses(1)
@@ -168,8 +164,10 @@ def test_feature_processes_compute_raise_and_survive_a_crash(make_window: Any) -
         with pytest.raises(ModelInputError):  # the computation's own error comes back as itself
             processes.run(functools.partial(window_features, window[:10], 25600.0, "m/s2"))
         [pid] = processes.pids()
-        # A process that dies mid-computation: the answer still comes, computed in this thread.
-        assert processes.run(_exit_now_or_value) == "computed here"
+        # A process that dies mid-computation (the task kills it): the task runs again in this
+        # thread, where that process is gone by then, so the answer here is ProcessLookupError.
+        with pytest.raises(ProcessLookupError):
+            processes.run(functools.partial(os.kill, pid, signal.SIGKILL))
         [replacement] = processes.pids()
         assert replacement != pid
         assert processes.run(task).features == task().features
@@ -180,10 +178,76 @@ def test_feature_processes_compute_raise_and_survive_a_crash(make_window: Any) -
     assert processes.pids() == []
 
 
-def _exit_now_or_value() -> str:
-    """Exits a feature process at once; in the parent (the fallback) it answers."""
-    import multiprocessing
+def test_feature_processes_keep_working_after_tasks_and_answers_that_do_not_pickle() -> None:
+    """Tasks are module-level callables the feature process can import (these tests are not a
+    package, so their own functions cannot be sent)."""
+    processes = FeatureProcesses(1)
+    try:
+        processes.run(functools.partial(str, 0))
+        [pid] = processes.pids()
+        with pytest.raises(RuntimeError, match="could not be pickled"):
+            processes.run(lambda: 1)  # a lambda does not pickle: nothing is sent
+        with pytest.raises(RuntimeError, match="could not send its answer"):
+            processes.run(functools.partial(eval, "lambda: None"))  # its result does not pickle
+        with pytest.raises(ZeroDivisionError):
+            processes.run(functools.partial(eval, "1 / 0"))  # the task's own error comes back as itself
+        assert processes.run(functools.partial(str, 42)) == "42"
+        assert processes.pids() == [pid]  # the same process throughout
+    finally:
+        processes.close()
 
-    if multiprocessing.parent_process() is not None:
-        _exit_now()
-    return "computed here"
+
+def test_closing_feature_processes_while_one_computes_loses_no_answer() -> None:
+    import threading
+    import time
+
+    processes = FeatureProcesses(1)
+    processes.run(functools.partial(str, 0))  # started
+    answers: list[Any] = []
+
+    def compute() -> None:
+        answers.append(processes.run(functools.partial(time.sleep, 1.0)))
+
+    worker = threading.Thread(target=compute)
+    worker.start()
+    threading.Event().wait(0.3)  # it is computing in the feature process
+    processes.close()
+    worker.join(10)
+    assert answers == [None]  # time.sleep's answer, computed in the feature process
+    assert processes.pids() == []  # its holder stopped it once it had answered
+    assert processes.run(functools.partial(str, 7)) == "7"  # after close: computed in this thread
+
+
+def test_json_none_and_python_defaults_match_sqlalchemy(engine: Engine) -> None:
+    """None in a JSON column is JSON null (not SQL NULL, which the column refuses), as SQLAlchemy
+    writes it; columns left out get their Python defaults."""
+    sessions = session_factories(engine)
+    row = reading("r1", T0, None)
+    row["features"] = None
+    with sessions.write() as session, session.begin():
+        [pk] = timelines.insert_readings(session, [row])
+        session.execute(sa.insert(_readings), [{**row, "reading_id": "r2", "order_key": order_key(0, "r2")}])
+    with engine.connect() as connection:
+        stored = connection.execute(
+            sa.text("SELECT reading_id, features IS NULL FROM readings ORDER BY reading_id")
+        ).all()
+    assert [tuple(r) for r in stored] == [("r1", False), ("r2", False)]  # both JSON null, neither SQL NULL
+    with sessions.read() as session:
+        got = session.get(Reading, pk)
+        assert got is not None
+        assert got.features is None
+
+
+def test_a_session_whose_flush_failed_refuses_direct_statements_as_sqlalchemy_does(engine: Engine) -> None:
+    from sqlalchemy.exc import PendingRollbackError
+
+    sessions = session_factories(engine)
+    with sessions.write() as session:
+        session.begin()
+        timelines.lock_timeline(session, asset_id="a")  # remembers the connection
+        session.add(CalibrationRecord(name="c", calibration_id="1" * 64, artifact={}, builtin=False))
+        with pytest.raises(IntegrityError):
+            session.flush()  # the name exists: the transaction is now unusable
+        with pytest.raises(PendingRollbackError):
+            timelines.lock_timeline(session, asset_id="a")
+        session.rollback()
