@@ -84,9 +84,30 @@ def _first_non_number(values: list[Any]) -> int:
     return next(i for i, v in enumerate(values) if type(v) not in _NUMBER_TYPES)
 
 
+def _fast_numeric_row(values: list[Any]) -> NDArray[np.float64] | None:
+    """``values`` as float64 when they are all JSON numbers, found without looking at every item's type
+    (half the cost of a 25,600-sample window otherwise); None when the slow path must decide.
+
+    NumPy infers a float or integer array only from numbers, and from booleans mixed with them, which
+    it turns into 0 and 1: so only the items equal to 0 or 1 need their type checked."""
+    try:
+        array = np.array(values)
+    except (ValueError, TypeError, OverflowError):
+        return None
+    if array.ndim != 1 or array.dtype.kind not in "fi":
+        return None
+    candidates = np.flatnonzero((array == 0) | (array == 1))
+    if any(type(values[i]) is bool for i in candidates.tolist()):
+        return None
+    return array.astype(np.float64, copy=False)
+
+
 def _numeric_row(values: Any, where: str) -> NDArray[np.float64]:
     if not isinstance(values, list):
         raise PydanticCustomError("list_type", "{where}must be an array of numbers", {"where": where})
+    fast = _fast_numeric_row(values)
+    if fast is not None:
+        return _finite(fast, where)
     if not set(map(type, values)) <= _NUMBER_TYPES:
         index = _first_non_number(values)
         raise PydanticCustomError(
@@ -100,6 +121,10 @@ def _numeric_row(values: Any, where: str) -> NDArray[np.float64]:
         raise PydanticCustomError(
             "finite_number", "{where}holds a number too large for a double", {"where": where}
         ) from None
+    return _finite(array, where)
+
+
+def _finite(array: NDArray[np.float64], where: str) -> NDArray[np.float64]:
     finite = np.isfinite(array)
     if not finite.all():
         raise PydanticCustomError(
