@@ -21,13 +21,14 @@ import functools
 from collections import namedtuple
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Final, cast
+from typing import Any, Final, TypeVar, cast
 
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection, Dialect, Engine
 from sqlalchemy.orm import Session
 
 Processor = Callable[[Any], Any] | None
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True, slots=True)
@@ -162,21 +163,13 @@ class DirectStatement:
 
     def execute(self, session: Session, values: Mapping[str, Any]) -> tuple[list[Any], int]:
         """Run once with ``values``: the rows it returned (converted, as named tuples) and its rowcount."""
-        connection = _connection(session)
-        plan = self._plan(connection.dialect, tuple(values) if isinstance(self.statement, sa.Insert) else ())
-        parameters = self._parameters(plan, values)
-        try:
-            cursor = _cursor(connection)
-        except Exception as exc:
-            raise _translated(connection, plan.sql, parameters, exc) from exc
-        try:
+
+        def run(cursor: Any, plan: _Plan, parameters: Any, dialect: Dialect) -> tuple[list[Any], int]:
             cursor.execute(plan.sql, parameters)
-            rows = self._rows(plan, connection.dialect, cursor) if cursor.description is not None else []
+            rows = self._rows(plan, dialect, cursor) if cursor.description is not None else []
             return rows, int(cursor.rowcount)
-        except Exception as exc:
-            raise _translated(connection, plan.sql, parameters, exc) from exc
-        finally:
-            cursor.close()
+
+        return self._in_session(session, values, lambda plan: self._parameters(plan, values), run)
 
     def query(self, engine: Engine, values: Mapping[str, Any]) -> list[Any]:
         """Run a read-only statement outside any session, on a connection taken from the engine's pool:
@@ -211,19 +204,37 @@ class DirectStatement:
         """Run once per row (``executemany``); every row has the same keys."""
         if not rows:
             return
+
+        def run(cursor: Any, plan: _Plan, parameters: Any, dialect: Dialect) -> None:
+            cursor.executemany(plan.sql, parameters)
+
+        self._in_session(session, rows[0], lambda plan: [self._parameters(plan, row) for row in rows], run)
+
+    def _in_session(
+        self,
+        session: Session,
+        keys_from: Mapping[str, Any],
+        parameters_of: Callable[[_Plan], Any],
+        run: Callable[[Any, _Plan, Any, Dialect], _T],
+    ) -> _T:
+        """``run(cursor, plan, parameters, dialect)`` on a cursor of the session's transaction, with the
+        plan for the columns of ``keys_from`` when the statement is an INSERT; driver errors are raised
+        as SQLAlchemy's."""
         connection = _connection(session)
-        plan = self._plan(connection.dialect, tuple(rows[0]) if isinstance(self.statement, sa.Insert) else ())
-        parameters = [self._parameters(plan, row) for row in rows]
+        keys = tuple(keys_from) if isinstance(self.statement, sa.Insert) else ()
+        plan = self._plan(connection.dialect, keys)
+        parameters = parameters_of(plan)
         try:
             cursor = _cursor(connection)
+            try:
+                return run(cursor, plan, parameters, connection.dialect)
+            finally:
+                cursor.close()
         except Exception as exc:
-            raise _translated(connection, plan.sql, parameters, exc) from exc
-        try:
-            cursor.executemany(plan.sql, parameters)
-        except Exception as exc:
-            raise _translated(connection, plan.sql, parameters, exc) from exc
-        finally:
-            cursor.close()
+            translated = _translated(connection, plan.sql, parameters, exc)
+            if translated is exc:
+                raise
+            raise translated from exc
 
 
 _CONNECTION_KEY: Final = "lubmon.direct.connection"
