@@ -111,10 +111,10 @@ async def cpu_per_request(
     return (time.process_time() - begin) / (repeats * len(requests))
 
 
-async def measure(windows: list[Window], repeats: int, data_dir: Path) -> dict[str, float]:
+async def measure(windows: list[Window], repeats: int, data_dir: Path, *, lane: bool) -> dict[str, float]:
     url = f"sqlite:///{data_dir / 'bench.db'}"
     migrate.upgrade(url)
-    app = create_app(Settings(database_url=url, data_dir=data_dir))
+    app = create_app(Settings(database_url=url, data_dir=data_dir), vibration_lane=lane)
     async with app.router.lifespan_context(app) as state:
         call = Caller(app, dict(state))
         # A film and a roughness reading first, so that every window forms a full observation.
@@ -146,8 +146,11 @@ def main() -> None:
     args = parser.parse_args()
     windows = make_windows(args.windows)
     bare_before = bare_rate(windows)[1]
-    with tempfile.TemporaryDirectory() as directory:
-        figures = asyncio.run(measure(windows, args.repeats, Path(directory)))
+    # Both routes, twice each and interleaved, so that the machine's drift falls on both alike.
+    runs: dict[bool, list[dict[str, float]]] = {True: [], False: []}
+    for lane in (False, True, False, True):
+        with tempfile.TemporaryDirectory() as directory:
+            runs[lane].append(asyncio.run(measure(windows, args.repeats, Path(directory), lane=lane)))
     bare = (bare_before + bare_rate(windows)[1]) / 2
 
     def show(label: str, seconds: float) -> None:
@@ -156,10 +159,13 @@ def main() -> None:
     size = windows[0].size
     print(f"{args.windows} windows of {size} float32 samples at {SAMPLE_RATE_HZ:g} Hz; SQLite; one at a time")
     show("bare vibration_features", bare)
-    for label, seconds in figures.items():
-        show(f"ASGI app, {label}", seconds)
-    show("request path besides the features (new - bare)", figures["new window"] - bare)
-    print(f"{'bare / new window (one worker, nothing else)':<48} {bare / figures['new window']:7.2f}")
+    for lane, name in ((False, "FastAPI route"), (True, "vibration lane")):
+        figures = {key: min(run[key] for run in runs[lane]) for key in runs[lane][0]}
+        print(f"{name} (service.api.lane {'on' if lane else 'off'}; the lower of two runs):")
+        for label, seconds in figures.items():
+            show(f"  {label}", seconds)
+        show("  request path besides the features (new - bare)", figures["new window"] - bare)
+        print(f"{'  bare / new window (one worker, nothing else)':<48} {bare / figures['new window']:7.2f}")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from sqlalchemy.engine import Engine
 from service import ui
 from service.api import assets, calibrations, health, history, problems, readings
 from service.api import metrics as metrics_api
+from service.api.lane import VibrationLane
 from service.calibrations import ensure_builtin
 from service.db import repositories
 from service.db.engine import describe_url, engine_from_settings, read_only
@@ -81,8 +82,13 @@ def prepare_database(sessions: SessionFactories) -> bool:
         return False
 
 
-def create_app(settings: Settings, *, metrics: Metrics | None = None) -> FastAPI:
-    """A lubmon application for ``settings``. Tests build their own with their own database and metrics."""
+def create_app(settings: Settings, *, metrics: Metrics | None = None, vibration_lane: bool = True) -> FastAPI:
+    """A lubmon application for ``settings``. Tests build their own with their own database and metrics.
+
+    ``vibration_lane`` answers ``POST /v1/assets/{asset_id}/vibration`` through
+    :class:`service.api.lane.VibrationLane` instead of FastAPI's routing (the same endpoint, key check
+    and handlers; tests and benchmarks turn it off to compare against FastAPI's own path).
+    """
     app_metrics = metrics if metrics is not None else Metrics()
 
     @asynccontextmanager
@@ -129,6 +135,8 @@ def create_app(settings: Settings, *, metrics: Metrics | None = None) -> FastAPI
     app = FastAPI(title="lubmon", version=_package_version(), description=DESCRIPTION, lifespan=lifespan)
     install_error_handlers(app)
     # add_middleware wraps what is already there, so the last one added is the outermost.
+    if vibration_lane:
+        app.add_middleware(VibrationLane, fastapi_app=app)
     app.add_middleware(
         RequestLimitsMiddleware,
         max_body_bytes=settings.max_body_bytes,

@@ -3,7 +3,7 @@
 They are plain ASGI callables rather than ``BaseHTTPMiddleware`` so that streamed bodies and responses
 pass through without being buffered. Order, outermost first: :class:`RequestLogMiddleware`,
 :class:`RequestMetricsMiddleware`, :class:`UnhandledErrorMiddleware`, :class:`RequestLimitsMiddleware`,
-then FastAPI's own.
+:class:`service.api.lane.VibrationLane` (which answers the vibration route itself), then FastAPI's own.
 """
 
 from __future__ import annotations
