@@ -2,8 +2,9 @@
 
 Every window a plant posts goes through this one route, and FastAPI's generic machinery around it (its
 route search through the included routers, the dependency solver, the per-request exit stacks and the
-wrappers around the endpoint) cost about as much CPU as the route's own request handling. The lane
-runs the same pieces without that machinery:
+wrappers around the endpoint) costs CPU on every one: 0.15-0.3 ms per request here
+(``benchmarks/bench_request_path.py``: an exact repeat 1.04 -> 0.89 ms, a new window 4.69 -> 4.40 ms).
+The lane runs the same pieces without that machinery:
 
 * the route's own match (:meth:`fastapi.routing.APIRoute.matches`: path template, root path, method), so
   the metrics label and the path parameters are what FastAPI's routing sets;
