@@ -22,10 +22,12 @@ For each service figure it prints windows/s and its ratio to bare, and the CPU t
 process tree used per window (``/proc/<pid>/stat`` of uvicorn and its workers, user + system; on
 PostgreSQL also the CPU of the database backends serving the run), whose ratio bare CPU / server CPU
 is the fairer figure on a small machine: the machine has 2 cores, and the client processes share them
-with the server (their CPU per window is printed too). One worker process runs every request's Python
-under one GIL, features included (they hold it most of the time), so its throughput is at most
-bare / (1 + overhead / features); a second worker can only use the second core that the clients also
-need.
+with the server (their CPU per window is printed too). The server runs lubmon's default
+``LUBMON_FEATURE_PROCESSES=auto`` unless ``--feature-processes`` says otherwise: on 2 CPUs, one worker
+then gets one feature process and two workers get none (each row says how many). Without one, a worker
+runs every request's Python under one GIL, features included (they hold it most of the time), so its
+throughput is at most bare / (1 + overhead / features); a second worker can only use the second core
+that the clients also need.
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ from sqlalchemy.engine import make_url
 from models.features.vibration import vibration_features
 from service.db import migrate
 from service.db.engine import libpq_params
+from service.settings import Settings, available_cpus, feature_processes_of
 
 SAMPLE_RATE_HZ = 25_600.0
 SAMPLES = 25_600
@@ -100,7 +103,7 @@ def pipeline_rate(url: str, windows: list[Window]) -> tuple[float, float]:
     from service.schemas.readings import FilmReading, RoughnessReading
     from service.settings import Settings
 
-    settings = Settings(database_url=url)
+    settings = Settings(database_url=url, feature_processes=0)  # one thread: the features in it
     engine = engine_from_settings(settings)
     pipeline = Pipeline(settings=settings, sessions=session_factories(engine), metrics=Metrics())
     try:
@@ -193,7 +196,9 @@ def request(port: int, method: str, path: str, body: bytes = b"") -> tuple[int, 
 class Server:
     """``lubmon serve`` in a subprocess."""
 
-    def __init__(self, database_url: str, workers: int, data_dir: Path, feature_processes: int = 0) -> None:
+    def __init__(
+        self, database_url: str, workers: int, data_dir: Path, feature_processes: int | str = "auto"
+    ) -> None:
         self.port = free_port()
         self.data_dir = data_dir
         env = {k: v for k, v in os.environ.items() if not k.startswith(("LUBMON_", "PROMETHEUS_"))}
@@ -439,7 +444,10 @@ def main() -> None:
     )
     parser.add_argument("--no-postgres", action="store_true", help="measure SQLite only")
     parser.add_argument(
-        "--feature-processes", type=int, default=0, help="LUBMON_FEATURE_PROCESSES of the server (default 0)"
+        "--feature-processes",
+        default="auto",
+        help="LUBMON_FEATURE_PROCESSES of the server: a number per worker, or auto (the default: one per "
+        "worker when the CPUs are at least twice the workers, else none)",
     )
     args = parser.parse_args()
 
@@ -463,8 +471,8 @@ def main() -> None:
 
     print(
         f"{len(windows)} windows of {SAMPLES} float32 samples per measurement; {args.clients} client "
-        f"processes (keep-alive); LUBMON_FEATURE_PROCESSES={args.feature_processes}; {os.cpu_count()} cores, "
-        f"load average {os.getloadavg()[0]:.1f}"
+        f"processes (keep-alive); LUBMON_FEATURE_PROCESSES={args.feature_processes}; {available_cpus()} "
+        f"CPUs, load average {os.getloadavg()[0]:.1f}"
     )
     print(
         f"bare feature function: {bare:6.1f} windows/s, CPU {bare_cpu * 1e3:.2f} ms per window (before "
@@ -476,8 +484,10 @@ def main() -> None:
             f"windows/s, ratio {inproc / bare:4.2f}, CPU {inproc_cpu * 1e3:5.2f} ms per window"
         )
         for (encoding, workers), f in figures.items():
+            each = feature_processes_of(Settings(workers=workers, feature_processes=args.feature_processes))
             print(
                 f"{engine_name}: service {encoding:<6} {workers} worker{'s' if workers > 1 else ' '} "
+                f"(+{each} feature process{'es' if each != 1 else ''} each) "
                 f"{f.rate:6.1f} windows/s, ratio {f.rate / bare:4.2f}; server CPU "
                 f"{f.server_cpu_s * 1e3:5.2f} ms per window, CPU ratio {bare_cpu / f.server_cpu_s:4.2f}"
                 + (f" (database {f.database_cpu_s * 1e3:4.2f} ms more)" if f.database_cpu_s else "")

@@ -114,7 +114,9 @@ async def cpu_per_request(
 async def measure(windows: list[Window], repeats: int, data_dir: Path, *, lane: bool) -> dict[str, float]:
     url = f"sqlite:///{data_dir / 'bench.db'}"
     migrate.upgrade(url)
-    app = create_app(Settings(database_url=url, data_dir=data_dir), vibration_lane=lane)
+    # Features in this process (no feature process), so that its CPU time is the whole request's.
+    settings = Settings(database_url=url, data_dir=data_dir, feature_processes=0)
+    app = create_app(settings, vibration_lane=lane)
     async with app.router.lifespan_context(app) as state:
         call = Caller(app, dict(state))
         # A film and a roughness reading first, so that every window forms a full observation.

@@ -825,7 +825,9 @@ def main() -> int:
     )
     parser.add_argument("--workers", type=int, default=1, help="uvicorn workers of the server (default 1)")
     parser.add_argument(
-        "--feature-processes", type=int, default=0, help="LUBMON_FEATURE_PROCESSES of the server (default 0)"
+        "--feature-processes",
+        default="auto",
+        help="LUBMON_FEATURE_PROCESSES of the server: a number per worker, or auto (lubmon's default)",
     )
     parser.add_argument(
         "--duration", type=float, default=600.0, help="length of the open-loop soak [s] (default 600)"

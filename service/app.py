@@ -37,7 +37,7 @@ from service.middleware import (
 from service.openapi import install_problem_openapi
 from service.pipeline import Pipeline
 from service.security import KeyCache, api_keys_exist
-from service.settings import Settings, check_bind_is_safe, is_loopback_host
+from service.settings import Settings, available_cpus, check_bind_is_safe, is_loopback_host
 from service.state import AppState
 
 logger = logging.getLogger("lubmon.app")
@@ -116,6 +116,15 @@ def create_app(settings: Settings, *, metrics: Metrics | None = None, vibration_
                     settings.host,
                 )
             pipeline = Pipeline(settings=settings, sessions=sessions, metrics=app_metrics)
+            logger.info(
+                "features computed %s (LUBMON_FEATURE_PROCESSES=%s; %d CPUs, %d worker(s))",
+                f"in {pipeline.feature_processes} feature process(es) per worker"
+                if pipeline.feature_processes
+                else "in the request threads",
+                settings.feature_processes,
+                available_cpus(),
+                settings.workers,
+            )
             try:
                 yield AppState(
                     settings=settings,

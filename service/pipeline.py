@@ -59,7 +59,7 @@ from service.positions import (
 from service.recompute import ReplayOutcome, TimelineReplayer, event_item
 from service.records import event_body, reading_response, reading_row
 from service.schemas.common import utc_text
-from service.settings import Settings
+from service.settings import Settings, feature_processes_of
 from service.timeline import Observation, new_state
 
 logger = logging.getLogger("lubmon.pipeline")
@@ -158,7 +158,8 @@ class Pipeline:
         self.clock = clock
         self.committer = GroupCommitter(sessions.write)
         self.replayer = TimelineReplayer(self.calibrations)
-        count = settings.feature_processes
+        count = feature_processes_of(settings)
+        self.feature_processes = count
         self._features = FeatureProcesses(count) if count > 0 else None
         self._feature_lock = threading.Lock()
 
@@ -169,7 +170,8 @@ class Pipeline:
             self._features.close()
 
     def compute(self, task: Callable[[], ComputedReading]) -> ComputedReading:
-        """Run a feature computation, in a feature process when ``LUBMON_FEATURE_PROCESSES`` > 0.
+        """Run a feature computation, in a feature process when the worker has any
+        (:func:`service.settings.feature_processes_of`).
 
         In this process, one computation runs at a time: the features hold the GIL nearly all the time,
         and several threads computing at once only trade it back and forth (every numpy call releases

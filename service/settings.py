@@ -8,6 +8,8 @@ the variable instead of failing later inside a request.
 from __future__ import annotations
 
 import ipaddress
+import math
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Literal
@@ -124,12 +126,13 @@ class Settings(BaseSettings):
             "features are stored)."
         ),
     )
-    feature_processes: Annotated[int, Field(ge=0, le=64)] = Field(
-        default=0,
+    feature_processes: Annotated[int, Field(ge=0, le=64)] | Literal["auto"] = Field(
+        default="auto",
         description=(
             "Processes per worker that compute reading features (0: in the request's thread). The features "
             "are pure CPU; in their own processes they do not hold the worker's GIL while it serves HTTP and "
-            "writes to the database."
+            "writes to the database. 'auto' gives each worker one when the CPUs this process may use "
+            "(its affinity, capped by a cgroup v2 CPU quota) are at least twice LUBMON_WORKERS, else 0."
         ),
     )
     auth_cache_s: Annotated[float, Field(ge=0, le=60)] = Field(
@@ -212,6 +215,32 @@ def normalise_database_url(url: str, *, data_dir: Path) -> str:
             )
         return parsed.render_as_string(hide_password=False)
     raise ValueError(f"database_url: unsupported database {backend!r}; use sqlite or postgresql")
+
+
+def available_cpus(cgroup_dir: Path = Path("/sys/fs/cgroup")) -> int:
+    """CPUs this process may use: its affinity mask, capped by the cgroup v2 quota in ``cpu.max`` (a
+    container's ``--cpus``), rounded up; at least 1."""
+    try:
+        count = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        count = os.cpu_count() or 1
+    try:
+        quota, period = (cgroup_dir / "cpu.max").read_text().split()[:2]
+        if quota != "max":
+            count = min(count, math.ceil(int(quota) / int(period)))
+    except (OSError, ValueError):  # no cgroup v2 quota here, or a line that does not parse
+        pass
+    return max(1, count)
+
+
+def feature_processes_of(settings: Settings, cpus: int | None = None) -> int:
+    """The feature processes each worker runs: ``LUBMON_FEATURE_PROCESSES``, or for 'auto' one when the
+    CPUs (default :func:`available_cpus`) are at least twice the workers, so that every worker's features
+    get a core of their own; with fewer, extra processes would only compete with the workers."""
+    if settings.feature_processes != "auto":
+        return settings.feature_processes
+    cpus = available_cpus() if cpus is None else cpus
+    return 1 if cpus >= 2 * settings.workers else 0
 
 
 def is_loopback_host(host: str) -> bool:

@@ -59,6 +59,12 @@ from service.db import migrate
 from service.db.engine import libpq_params
 from service.settings import Settings
 
+# In-process apps compute features in the request's thread. With the default ('auto') every app that
+# posts a window would start a feature process of its own on this 2-core machine, hundreds per run.
+# Servers started by the tests (tests/service/conftest.py start_server) drop LUBMON_* variables and run
+# the default; tests of the feature processes ask for them explicitly.
+os.environ.setdefault("LUBMON_FEATURE_PROCESSES", "0")
+
 POSTGRES_ADMIN_URL_ENV = "LUBMON_TEST_POSTGRES_URL"
 DEFAULT_POSTGRES_ADMIN_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 TEST_DATABASE_PREFIX = "lubmon_test_"

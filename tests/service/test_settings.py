@@ -11,7 +11,9 @@ from service.settings import (
     MIB,
     Settings,
     UnsafeConfigurationError,
+    available_cpus,
     check_bind_is_safe,
+    feature_processes_of,
     is_loopback_host,
     normalise_database_url,
 )
@@ -153,3 +155,51 @@ def test_every_setting_is_documented() -> None:
     operations = (Path(__file__).resolve().parents[2] / "docs" / "operations.md").read_text()
     missing = [name for name in Settings.model_fields if f"`LUBMON_{name.upper()}`" not in operations]
     assert missing == []
+
+
+def test_feature_processes_default_to_auto_one_per_worker_with_a_spare_cpu_each() -> None:
+    assert Settings().feature_processes == "auto"
+    cases = {  # (CPUs, workers): feature processes per worker
+        (1, 1): 0,
+        (2, 1): 1,
+        (2, 2): 0,
+        (3, 2): 0,
+        (4, 2): 1,
+        (16, 1): 1,  # one is enough: a worker's own Python bounds it long before its features do
+    }
+    got = {
+        (cpus, workers): feature_processes_of(Settings(workers=workers), cpus=cpus) for cpus, workers in cases
+    }
+    assert got == cases
+    assert feature_processes_of(Settings(feature_processes=3, workers=2), cpus=1) == 3  # a number is kept
+
+
+def test_feature_processes_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("LUBMON_FEATURE_PROCESSES", "2")
+    assert Settings().feature_processes == 2
+    monkeypatch.setenv("LUBMON_FEATURE_PROCESSES", "auto")
+    assert Settings().feature_processes == "auto"
+    for bad in ("many", "-1", "65", "1.5"):
+        monkeypatch.setenv("LUBMON_FEATURE_PROCESSES", bad)
+        with pytest.raises(ValidationError, match="feature_processes"):
+            Settings()
+
+
+def test_available_cpus_takes_the_affinity_capped_by_a_cgroup_quota(tmp_path: Path) -> None:
+    import os
+
+    affinity = len(os.sched_getaffinity(0))
+    assert available_cpus(tmp_path / "no-cgroup") == affinity
+    quotas = {
+        "max 100000\n": affinity,  # no quota
+        "50000 100000\n": 1,  # half a CPU still runs one process
+        "150000 100000\n": min(affinity, 2),  # rounded up
+        "100000 100000\n": 1,
+        "garbage\n": affinity,
+        "": affinity,
+    }
+    got = {}
+    for text in quotas:
+        (tmp_path / "cpu.max").write_text(text)
+        got[text] = available_cpus(tmp_path)
+    assert got == quotas
