@@ -22,6 +22,9 @@ x-lubmon: &lubmon
     LUBMON_HOST: 0.0.0.0
     LUBMON_PORT: "8000"
     LUBMON_WORKERS: ${LUBMON_WORKERS:-2}
+    # The two replicas share the host, and 'auto' sees only its own replica's workers: so no feature
+    # processes unless asked for (lubmon's own default is auto; see docs/operations.md).
+    LUBMON_FEATURE_PROCESSES: ${LUBMON_FEATURE_PROCESSES:-0}
     LUBMON_LOG_LEVEL: ${LUBMON_LOG_LEVEL:-info}
     # Each replica is its own container, so each has its own metrics directory, on its own tmpfs.
     PROMETHEUS_MULTIPROC_DIR: /tmp/lubmon-metrics

@@ -471,7 +471,7 @@ def main() -> None:
 
     print(
         f"{len(windows)} windows of {SAMPLES} float32 samples per measurement; {args.clients} client "
-        f"processes (keep-alive); LUBMON_FEATURE_PROCESSES={args.feature_processes}; {available_cpus()} "
+        f"processes (keep-alive); LUBMON_FEATURE_PROCESSES={args.feature_processes}; {available_cpus():.3g} "
         f"CPUs, load average {os.getloadavg()[0]:.1f}"
     )
     print(

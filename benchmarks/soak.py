@@ -80,6 +80,7 @@ from models.dynamics.coupling import contact_excitation
 from models.dynamics.oscillator import simulate_base_excitation
 from models.features.vibration import vibration_features
 from service.db import migrate
+from service.settings import Settings, available_cpus, feature_processes_of
 
 SAMPLE_RATE_HZ = 25_600.0
 WINDOW_S = 1.0  # 25,600 samples
@@ -879,10 +880,13 @@ def main() -> int:
     migrate.upgrade(url)
     load_start = os.getloadavg()
     server = Server(url, args.workers, scratch, args.feature_processes)
+    asked = Settings(workers=args.workers, feature_processes=args.feature_processes)
+    each_worker = feature_processes_of(asked)
     try:  # from here on the server is stopped whatever happens
         print(
             f"lubmon serve pid {server.process.pid} on port {server.port}: {engine_name}, {args.workers} "
-            f"worker(s), feature processes {args.feature_processes}; {os.cpu_count()} cores, load average "
+            f"worker(s), feature processes {args.feature_processes} (each worker: {each_worker}); "
+            f"{available_cpus():.3g} CPUs, load average "
             f"{load_start[0]:.2f} {load_start[1]:.2f} {load_start[2]:.2f}; output {stem}.*",
             flush=True,
         )
@@ -894,6 +898,7 @@ def main() -> int:
             "database": engine_name,
             "workers": args.workers,
             "feature_processes": args.feature_processes,
+            "feature_processes_per_worker": each_worker,
             "cores": os.cpu_count(),
             "load_average_start": load_start,
             "rss_after_start_mib": cold_rss[0],

@@ -117,7 +117,7 @@ def create_app(settings: Settings, *, metrics: Metrics | None = None, vibration_
                 )
             pipeline = Pipeline(settings=settings, sessions=sessions, metrics=app_metrics)
             logger.info(
-                "features computed %s (LUBMON_FEATURE_PROCESSES=%s; %d CPUs, %d worker(s))",
+                "features computed %s (LUBMON_FEATURE_PROCESSES=%s; %.3g CPUs, LUBMON_WORKERS=%d)",
                 f"in {pipeline.feature_processes} feature process(es) per worker"
                 if pipeline.feature_processes
                 else "in the request threads",

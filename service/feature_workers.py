@@ -3,7 +3,10 @@
 The features are pure CPU and hold the GIL most of the time, so in the request's thread they stall the
 event loop and the database writes of every other request of the worker. With
 ``LUBMON_FEATURE_PROCESSES=N`` each worker starts N processes (``spawn``: the worker runs threads, and
-forking a threaded process is unsafe). A request's own thread sends its computation (a picklable
+forking a threaded process is unsafe); the default ``auto`` gives each worker one when there are at
+least two CPUs per worker (:func:`service.settings.feature_processes_of`). They start with the first
+computation, which therefore waits about a second for the interpreter, NumPy and SciPy to load; each
+holds about 90 MB. A request's own thread sends its computation (a picklable
 callable, such as ``functools.partial(window_features, samples, rate, unit)``) down an idle process's
 pipe and blocks in ``recv`` for the answer, with the GIL released. No pool manager or feeder threads
 sit between them: one send and one receive per computation.

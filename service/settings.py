@@ -8,7 +8,6 @@ the variable instead of failing later inside a request.
 from __future__ import annotations
 
 import ipaddress
-import math
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -217,26 +216,80 @@ def normalise_database_url(url: str, *, data_dir: Path) -> str:
     raise ValueError(f"database_url: unsupported database {backend!r}; use sqlite or postgresql")
 
 
-def available_cpus(cgroup_dir: Path = Path("/sys/fs/cgroup")) -> int:
-    """CPUs this process may use: its affinity mask, capped by the cgroup v2 quota in ``cpu.max`` (a
-    container's ``--cpus``), rounded up; at least 1."""
+def available_cpus(
+    proc_cgroup: Path = Path("/proc/self/cgroup"), cgroup_root: Path = Path("/sys/fs/cgroup")
+) -> float:
+    """CPUs this process may use: its affinity mask, capped by the tightest CPU quota on the way from its
+    cgroup up to the root, in cgroup v2 (``cpu.max``) or v1 (``cpu.cfs_quota_us`` over
+    ``cpu.cfs_period_us``). A quota can give a fraction: 1.5 for a container started with ``--cpus=1.5``.
+    """
     try:
-        count = len(os.sched_getaffinity(0))
+        count = float(len(os.sched_getaffinity(0)))
     except AttributeError:  # not on Linux
-        count = os.cpu_count() or 1
+        count = float(os.cpu_count() or 1)
+    quota = _cgroup_cpu_quota(proc_cgroup, cgroup_root)
+    return count if quota is None else min(count, quota)
+
+
+def _cgroup_cpu_quota(proc_cgroup: Path, cgroup_root: Path) -> float | None:
+    """The tightest CPU quota [CPUs] of this process's cgroups and their parents; None without one."""
     try:
-        quota, period = (cgroup_dir / "cpu.max").read_text().split()[:2]
-        if quota != "max":
-            count = min(count, math.ceil(int(quota) / int(period)))
-    except (OSError, ValueError):  # no cgroup v2 quota here, or a line that does not parse
-        pass
-    return max(1, count)
+        lines = proc_cgroup.read_text().splitlines()
+    except OSError:
+        lines = []
+    places: list[tuple[Path, str, bool]] = []  # (mount, cgroup path, cgroup v2?)
+    for line in lines:
+        parts = line.split(":", 2)
+        if len(parts) != 3:
+            continue
+        hierarchy, controllers, path = parts
+        if hierarchy == "0" and not controllers:
+            places.append((cgroup_root, path, True))
+        elif "cpu" in controllers.split(","):
+            for mount in (cgroup_root / controllers, cgroup_root / "cpu", cgroup_root / "cpu,cpuacct"):
+                if mount.is_dir():
+                    places.append((mount, path, False))
+                    break
+    if not places:
+        places = [(cgroup_root, "/", True)]
+    quotas = []
+    for mount, path, v2 in places:
+        # From the cgroup up to the mount's root. Inside a container the path can name the host's
+        # hierarchy, which is not mounted there: such directories do not exist and give nothing.
+        steps = [part for part in path.split("/") if part]
+        for depth in range(len(steps), -1, -1):
+            directory = mount.joinpath(*steps[:depth])
+            quota = _quota_v2(directory) if v2 else _quota_v1(directory)
+            if quota is not None:
+                quotas.append(quota)
+    return min(quotas) if quotas else None
 
 
-def feature_processes_of(settings: Settings, cpus: int | None = None) -> int:
+def _quota_v2(directory: Path) -> float | None:
+    try:
+        quota, period = (directory / "cpu.max").read_text().split()[:2]
+        return None if quota == "max" else int(quota) / int(period)
+    except (OSError, ValueError):
+        return None
+
+
+def _quota_v1(directory: Path) -> float | None:
+    try:
+        quota = int((directory / "cpu.cfs_quota_us").read_text())
+        period = int((directory / "cpu.cfs_period_us").read_text())
+    except (OSError, ValueError):
+        return None
+    return None if quota <= 0 or period <= 0 else quota / period
+
+
+def feature_processes_of(settings: Settings, cpus: float | None = None) -> int:
     """The feature processes each worker runs: ``LUBMON_FEATURE_PROCESSES``, or for 'auto' one when the
-    CPUs (default :func:`available_cpus`) are at least twice the workers, so that every worker's features
-    get a core of their own; with fewer, extra processes would only compete with the workers."""
+    CPUs (default :func:`available_cpus`) are at least twice ``LUBMON_WORKERS``, so that every worker's
+    features get a CPU of their own; with fewer, extra processes would only compete with the workers.
+
+    'auto' knows the workers only from ``LUBMON_WORKERS`` (``lubmon serve --workers`` sets it): uvicorn
+    run directly with ``--workers``, or several replicas on one host, need the number set explicitly.
+    """
     if settings.feature_processes != "auto":
         return settings.feature_processes
     cpus = available_cpus() if cpus is None else cpus

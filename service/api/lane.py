@@ -16,8 +16,12 @@ The lane runs the same pieces without that machinery:
 * the app's own exception handlers, dispatched by Starlette's ``ExceptionMiddleware`` as FastAPI does.
 
 Anything else (other paths, other methods, websockets) goes on to FastAPI unchanged, so a wrong method
-still gets FastAPI's 405. ``tests/service/test_lane.py`` sends the same requests through an app with the
-lane and one without it and compares status, headers and bodies byte for byte.
+still gets FastAPI's 405. The lane also steps aside, leaving the route to FastAPI, wherever FastAPI would
+do more than it: while ``app.dependency_overrides`` holds anything, and while FastAPI's OpenTelemetry
+instrumentation is on (its router names the request's span after the route). It refuses to start if the
+route's dependencies are not exactly the ``ingest`` key check it runs, or the app has dependencies of
+its own. ``tests/service/test_lane.py`` sends the same requests through an app with the lane and one
+without it and compares their answers, their logs and their metrics.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from starlette.types import ASGIApp, Receive, Scope, Send
 
 from service.api import readings
 from service.metrics import Metrics
-from service.security import Principal, require_scope
+from service.security import Principal
 
 VIBRATION_PATH = "/v1/assets/{asset_id}/vibration"
 
@@ -56,7 +60,21 @@ class VibrationLane:
     def __init__(self, app: ASGIApp, *, fastapi_app: FastAPI) -> None:
         self.app = app
         self.route = vibration_route()
-        self._require_ingest: Callable[[Request], Coroutine[Any, Any, Principal]] = require_scope("ingest")
+        self._fastapi_app = fastapi_app
+        # The route's own key check, the very callable FastAPI would call for it.
+        self._require_ingest: Callable[[Request], Coroutine[Any, Any, Principal]] = (
+            readings.IngestKey.dependency
+        )
+        route_dependencies = [depends.dependency for depends in self.route.dependencies]
+        if (
+            route_dependencies != [self._require_ingest]
+            or self.route.endpoint is not readings.post_vibration
+            or fastapi_app.router.dependencies
+        ):
+            raise RuntimeError(
+                f"the lane runs post_vibration after the ingest key check only, but POST {VIBRATION_PATH} "
+                "now has other dependencies (or the app has some): update service/api/lane.py"
+            )
         # The handlers Starlette gives its ExceptionMiddleware: all but the 500/Exception one, which
         # belongs to ServerErrorMiddleware (service.middleware.UnhandledErrorMiddleware answers those).
         handlers = {
@@ -67,7 +85,11 @@ class VibrationLane:
         self._handled = ExceptionMiddleware(self._endpoint, handlers=handlers)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] == "http":
+        if (
+            scope["type"] == "http"
+            and not self._fastapi_app.dependency_overrides
+            and scope.get("fastapi.telemetry") is None
+        ):
             match, child_scope = self.route.matches(scope)
             if match is Match.FULL:
                 scope.update(child_scope)

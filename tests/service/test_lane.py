@@ -1,15 +1,21 @@
-"""The vibration lane (service.api.lane) answers exactly as FastAPI's own routing does.
+"""The vibration lane (service.api.lane) answers as FastAPI's own routing does.
 
 The same requests go to two apps on two copies of one migrated database, one with the lane and one
 without it (``create_app(..., vibration_lane=False)``, which is FastAPI's routing, dependency solving and
-exception middleware: the independent implementation here). Every answer must match byte for byte:
-status, headers and body. Each request carries its own ``X-Request-ID``, so even the ids in problem
-bodies are the same. Afterwards the two apps' metrics must hold the same samples (rejections by kind and
-reason, the request counts by route label, ingest counts, assessments), the latency sums aside.
+exception middleware: the independent implementation here). For every request the two must give the
+same status, the same headers (compared as a sorted list) and the same body byte for byte once the
+server's clock is masked (when an asset or reading was stored, the limit for future timestamps). Each
+request carries its own ``X-Request-ID``, so even the ids in problem bodies are the same. The two apps'
+log records must match too (durations masked), and afterwards their metrics must hold the same samples
+(rejections by kind and reason, request counts by route label, ingest counts, assessments), the latency
+sums aside. The lane must have answered every vibration POST that reached it, so the comparison is not
+FastAPI against itself.
 
-The cases cover the happy path, the repeat and conflict paths, every kind of refusal the route makes
-(query string, Content-Type, body, asset, time, keys and scopes, body limits before and during the read)
-and the requests the lane must leave to FastAPI (other methods, a trailing slash, other paths).
+The cases cover the happy path, the repeat and conflict paths, the route's refusals (query string,
+Content-Type, body, asset, time, keys and scopes, body limits before and during the read), a bug (500)
+and a database outage (503) inside the pipeline, and the requests the lane leaves to FastAPI (other
+methods, a trailing slash, other paths). A body that arrives too slowly (408) is not among them: it
+needs a client that stalls, and the limit that answers it sits outside the lane.
 
 SQLite only: the lane is the HTTP layer, and every database-facing behaviour behind it is exercised on
 both engines by the other service tests, which all go through the lane.
@@ -17,8 +23,10 @@ both engines by the other service tests, which all go through the lane.
 
 from __future__ import annotations
 
+import logging
 import re
 import shutil
+import sqlite3
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,17 +35,22 @@ from typing import Any
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from sqlalchemy.exc import OperationalError
 
+from service.api.lane import VibrationLane
 from service.app import create_app
 from service.db import repositories
 from service.db.engine import create_engine
 from service.db.session import session_factories
 from service.db.tables import utc_now
+from service.errors import REQUEST_ID_SCOPE_KEY
 from service.metrics import Metrics
+from service.pipeline import Pipeline
 from service.security import generate_key
 from service.settings import Settings
 
 RATE = 25600
+BUG, OUTAGE = "raises-a-bug", "database-down"  # reading ids the patched pipeline fails on
 LIMIT_BYTES = 150_000  # a float32 window of 25,600 samples (100 KiB) fits, a float64 one (200 KiB) not
 
 
@@ -127,6 +140,8 @@ def calls() -> list[Call]:
         raw("revoked key", t1, window(8), key="revoked"),
         raw("basic scheme", t1, window(8), key="basic"),
         raw("admin scope", t1, window(8), key="admin"),
+        raw("a bug in the pipeline", t2, window(8), reading_id=BUG),
+        raw("the database is down", t2, window(8), reading_id=OUTAGE),
         Call("GET on the route", "GET", PATH, key="admin"),
         Call("PUT on the route", "PUT", PATH, content=window(8), content_type=OCTET),
         raw("trailing slash", t2, window(8), path=PATH + "/"),
@@ -174,6 +189,49 @@ def twin_apps(_migrated_sqlite_template: Path, tmp_path: Path) -> tuple[dict[str
         settings = Settings(database_url=url, data_dir=path.parent / "data", max_body_bytes=LIMIT_BYTES)
         apps.append(create_app(settings, metrics=Metrics(multiprocess_dir=""), vibration_lane=lane))
     return keys, apps
+
+
+@pytest.fixture
+def failing_pipeline(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The pipeline of both apps raises a bug for reading id BUG and an outage for OUTAGE."""
+    ingest = Pipeline.ingest_readings
+
+    def failing(self: Pipeline, asset_id: str, items: Any, **kwargs: Any) -> Any:
+        ids = {item.reading_id for item in items}
+        if BUG in ids:
+            raise RuntimeError("a bug in the pipeline")
+        if OUTAGE in ids:
+            raise OperationalError("SELECT 1", None, sqlite3.OperationalError("unable to open database file"))
+        return ingest(self, asset_id, items, **kwargs)
+
+    monkeypatch.setattr(Pipeline, "ingest_readings", failing)
+
+
+@pytest.fixture
+def lane_answered(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """The request ids of the requests the lane's endpoint answered."""
+    answered: list[str] = []
+    endpoint = VibrationLane._endpoint
+
+    async def recording(self: VibrationLane, scope: Any, receive: Any, send: Any) -> None:
+        answered.append(scope[REQUEST_ID_SCOPE_KEY])
+        await endpoint(self, scope, receive, send)
+
+    monkeypatch.setattr(VibrationLane, "_endpoint", recording)
+    return answered
+
+
+_DURATION = re.compile(r"duration_ms=[0-9.]+")
+_DATABASE_DIR = re.compile(r"lane-(True|False)")
+
+
+def log_lines(records: list[logging.LogRecord]) -> list[tuple[str, str, str]]:
+    """lubmon's log records as (logger, level, message), durations and the databases' paths masked."""
+    return [
+        (r.name, r.levelname, _DATABASE_DIR.sub("lane-*", _DURATION.sub("duration_ms=<t>", r.getMessage())))
+        for r in records
+        if r.name.startswith("lubmon")
+    ]
 
 
 def chunks(data: bytes) -> Iterator[bytes]:
@@ -232,19 +290,30 @@ def samples(exposition: str) -> dict[str, str]:
     return found
 
 
+@pytest.mark.usefixtures("failing_pipeline")
 def test_the_lane_answers_byte_for_byte_as_fastapi_routing_does(
     twin_apps: tuple[dict[str, str], list[Any]],
+    lane_answered: list[str],
+    caplog: pytest.LogCaptureFixture,
 ) -> None:
     keys, (with_lane, without_lane) = twin_apps
     answers: dict[bool, list[tuple[int, list[Any], bytes]]] = {True: [], False: []}
     metrics = {}
+    logs = {}
+    through_lane = {}
     for lane, app in ((True, with_lane), (False, without_lane)):
-        with TestClient(app) as client:
+        caplog.clear()
+        lane_answered.clear()
+        with caplog.at_level(logging.INFO), TestClient(app) as client:
             for number, call in enumerate(calls()):
                 answers[lane].append(send(client, call, keys, f"case-{number}"))
             metrics[lane] = samples(
-                client.get("/metrics", headers={"authorization": f"Bearer {keys['admin']}"}).text
+                client.get(
+                    "/metrics", headers={"authorization": f"Bearer {keys['admin']}", "x-request-id": "scrape"}
+                ).text
             )
+        logs[lane] = log_lines(caplog.records)
+        through_lane[lane] = set(lane_answered)
 
     table = calls()
     differing = [
@@ -270,8 +339,27 @@ def test_the_lane_answers_byte_for_byte_as_fastapi_routing_does(
         "GET on the route": 405,
         "streamed body within the limit": 201,
         "admin scope": 201,
+        "a bug in the pipeline": 500,
+        "the database is down": 503,
     }
     assert {name: statuses[name] for name in expected} == expected
+
+    # Every POST on the route's path went through the lane (but the one whose declared length the body
+    # limit refused before any app ran), and nothing else did; without the lane, nothing did.
+    names = {f"case-{number}": call.name for number, call in enumerate(table)}
+    lane_cases = {
+        call.name
+        for call in table
+        if call.method == "POST"
+        and re.fullmatch(r"/v1/assets/[^/]+/vibration", call.path)
+        and call.name != "declared body over the limit"
+    }
+    assert {names[request_id] for request_id in through_lane[True]} == lane_cases
+    assert through_lane[False] == set()
+
+    assert logs[True] == logs[False]
+    assert any("unhandled error request_id=case-" in message for _, _, message in logs[True])
+    assert any("database unavailable" in message for _, _, message in logs[True])
 
     assert metrics[True] == metrics[False]
     rejected = {k: v for k, v in metrics[True].items() if k.startswith("lubmon_readings_rejected_total")}
@@ -281,3 +369,51 @@ def test_the_lane_answers_byte_for_byte_as_fastapi_routing_does(
         k for k in metrics[True] if k.startswith("lubmon_http_request_duration_seconds_count") and route in k
     ]
     assert counts, "requests through the lane are labelled with the route template"
+
+
+@pytest.mark.parametrize("reason", ["dependency override", "OpenTelemetry"])
+def test_the_lane_steps_aside_where_fastapi_would_do_more(reason: str, tmp_path: Path) -> None:
+    """With a dependency override, or FastAPI's telemetry on for the request, FastAPI answers the route."""
+    import asyncio
+
+    app = create_app(Settings(database_url=f"sqlite:///{tmp_path / 'x.db'}", data_dir=tmp_path))
+    passed_on: list[str] = []
+
+    async def downstream(scope: Any, receive: Any, send: Any) -> None:
+        passed_on.append(scope["path"])
+
+    lane = VibrationLane(downstream, fastapi_app=app)
+    scope: dict[str, Any] = {
+        "type": "http",
+        "method": "POST",
+        "path": "/v1/assets/a/vibration",
+        "root_path": "",
+        "headers": [],
+        "query_string": b"",
+    }
+    if reason == "dependency override":
+        app.dependency_overrides[lane._require_ingest] = lambda: None
+    else:
+        scope["fastapi.telemetry"] = object()
+
+    async def nothing() -> dict[str, Any]:
+        return {"type": "http.disconnect"}
+
+    async def ignore(message: Any) -> None:
+        return None
+
+    asyncio.run(lane(scope, nothing, ignore))
+    assert passed_on == ["/v1/assets/a/vibration"]
+
+
+def test_the_lane_refuses_to_start_when_the_route_has_other_dependencies(tmp_path: Path) -> None:
+    from fastapi import Depends
+
+    app = create_app(Settings(database_url=f"sqlite:///{tmp_path / 'x.db'}", data_dir=tmp_path))
+    app.router.dependencies.append(Depends(lambda: None))
+
+    async def downstream(scope: Any, receive: Any, send: Any) -> None:
+        return None
+
+    with pytest.raises(RuntimeError, match=re.escape("update service/api/lane.py")):
+        VibrationLane(downstream, fastapi_app=app)

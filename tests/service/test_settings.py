@@ -185,21 +185,57 @@ def test_feature_processes_from_the_environment(monkeypatch: pytest.MonkeyPatch)
             Settings()
 
 
-def test_available_cpus_takes_the_affinity_capped_by_a_cgroup_quota(tmp_path: Path) -> None:
+def _cgroup_tree(root: Path, files: dict[str, str]) -> Path:
+    for name, text in files.items():
+        (root / name).parent.mkdir(parents=True, exist_ok=True)
+        (root / name).write_text(text)
+    return root
+
+
+def test_available_cpus_takes_the_affinity_capped_by_the_tightest_cgroup_quota(tmp_path: Path) -> None:
     import os
 
-    affinity = len(os.sched_getaffinity(0))
-    assert available_cpus(tmp_path / "no-cgroup") == affinity
-    quotas = {
-        "max 100000\n": affinity,  # no quota
-        "50000 100000\n": 1,  # half a CPU still runs one process
-        "150000 100000\n": min(affinity, 2),  # rounded up
-        "100000 100000\n": 1,
-        "garbage\n": affinity,
-        "": affinity,
+    affinity = float(len(os.sched_getaffinity(0)))
+    v2 = "0::/system.slice/lubmon.service\n"
+    cases: dict[str, tuple[str, dict[str, str], float]] = {
+        # name: (/proc/self/cgroup, files under the cgroup mount, expected CPUs)
+        "no cgroup file, no quota": ("", {}, affinity),
+        "v2 at the root, no quota": ("0::/\n", {"cpu.max": "max 100000\n"}, affinity),
+        "v2 at the root, 1.5 CPUs": ("0::/\n", {"cpu.max": "150000 100000\n"}, min(affinity, 1.5)),
+        "v2 at the root, half a CPU": ("0::/\n", {"cpu.max": "50000 100000\n"}, min(affinity, 0.5)),
+        "v2 nested, the parent tighter": (
+            v2,
+            {
+                "system.slice/lubmon.service/cpu.max": "300000 100000\n",
+                "system.slice/cpu.max": "100000 100000\n",
+            },
+            min(affinity, 1.0),
+        ),
+        "v2 path of the host, not mounted here (container)": (
+            "0::/docker/abc\n",
+            {"cpu.max": "120000 100000\n"},
+            min(affinity, 1.2),
+        ),
+        "v1 cpu,cpuacct": (
+            "12:memory:/x\n4:cpu,cpuacct:/x\n",
+            {"cpu,cpuacct/x/cpu.cfs_quota_us": "100000\n", "cpu,cpuacct/x/cpu.cfs_period_us": "100000\n"},
+            min(affinity, 1.0),
+        ),
+        "v1 without a quota": (
+            "4:cpu,cpuacct:/\n",
+            {"cpu,cpuacct/cpu.cfs_quota_us": "-1\n", "cpu,cpuacct/cpu.cfs_period_us": "100000\n"},
+            affinity,
+        ),
+        "garbage": ("not a cgroup line\n", {"cpu.max": "lots\n"}, affinity),
     }
     got = {}
-    for text in quotas:
-        (tmp_path / "cpu.max").write_text(text)
-        got[text] = available_cpus(tmp_path)
-    assert got == quotas
+    for number, (name, (proc_text, files, _)) in enumerate(cases.items()):
+        root = _cgroup_tree(tmp_path / str(number) / "sys", files)
+        proc = tmp_path / str(number) / "cgroup"
+        if proc_text:
+            proc.write_text(proc_text)
+        got[name] = available_cpus(proc, root)
+    assert got == {name: expected for name, (_, _, expected) in cases.items()}
+    # 1.5 CPUs are not enough for a worker and a feature process each
+    assert feature_processes_of(Settings(workers=1), cpus=1.5) == 0
+    assert feature_processes_of(Settings(workers=1), cpus=2.0) == 1
