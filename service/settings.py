@@ -131,7 +131,7 @@ class Settings(BaseSettings):
             "Processes per worker that compute reading features (0: in the request's thread). The features "
             "are pure CPU; in their own processes they do not hold the worker's GIL while it serves HTTP and "
             "writes to the database. 'auto' gives each worker one when the CPUs this process may use "
-            "(its affinity, capped by a cgroup v2 CPU quota) are at least twice LUBMON_WORKERS, else 0."
+            "(its affinity, capped by its cgroup's CPU quota) are at least twice LUBMON_WORKERS, else 0."
         ),
     )
     auth_cache_s: Annotated[float, Field(ge=0, le=60)] = Field(
@@ -268,7 +268,9 @@ def _cgroup_cpu_quota(proc_cgroup: Path, cgroup_root: Path) -> float | None:
 def _quota_v2(directory: Path) -> float | None:
     try:
         quota, period = (directory / "cpu.max").read_text().split()[:2]
-        return None if quota == "max" else int(quota) / int(period)
+        if quota == "max" or int(period) <= 0:
+            return None
+        return int(quota) / int(period)
     except (OSError, ValueError):
         return None
 

@@ -227,6 +227,7 @@ def test_available_cpus_takes_the_affinity_capped_by_the_tightest_cgroup_quota(t
             affinity,
         ),
         "garbage": ("not a cgroup line\n", {"cpu.max": "lots\n"}, affinity),
+        "a zero period": ("0::/\n", {"cpu.max": "100000 0\n"}, affinity),
     }
     got = {}
     for number, (name, (proc_text, files, _)) in enumerate(cases.items()):
