@@ -180,8 +180,7 @@ class DirectStatement:
             # Connect first: the first connection initialises the dialect, which the compiler reads.
             connection = engine.raw_connection()
         except dialect.loaded_dbapi.Error as exc:  # no connection (Engine.connect wraps this too)
-            lost = dialect.is_disconnect(exc, None, None)
-            raise _wrapped(dialect, str(self.statement), values, exc, lost) from exc
+            raise _translated(dialect, None, None, str(self.statement), values, exc) from exc
         try:
             plan = self._plan(dialect, ())
             parameters = self._parameters(plan, values)
@@ -193,10 +192,8 @@ class DirectStatement:
                 finally:
                     cursor.close()
             except dialect.loaded_dbapi.Error as exc:
-                lost = dialect.is_disconnect(exc, connection.dbapi_connection, None)
-                if lost:
-                    connection.invalidate(exc)
-                raise _wrapped(dialect, plan.sql, parameters, exc, lost) from exc
+                raw = connection.dbapi_connection
+                raise _translated(dialect, raw, connection.invalidate, plan.sql, parameters, exc) from exc
         finally:
             connection.close()
 
@@ -221,20 +218,19 @@ class DirectStatement:
         plan for the columns of ``keys_from`` when the statement is an INSERT; driver errors are raised
         as SQLAlchemy's."""
         connection = _connection(session)
+        dialect = connection.dialect
         keys = tuple(keys_from) if isinstance(self.statement, sa.Insert) else ()
-        plan = self._plan(connection.dialect, keys)
+        plan = self._plan(dialect, keys)
         parameters = parameters_of(plan)
         try:
             cursor = _cursor(connection)
             try:
-                return run(cursor, plan, parameters, connection.dialect)
+                return run(cursor, plan, parameters, dialect)
             finally:
                 cursor.close()
-        except Exception as exc:
-            translated = _translated(connection, plan.sql, parameters, exc)
-            if translated is exc:
-                raise
-            raise translated from exc
+        except dialect.loaded_dbapi.Error as exc:  # anything else is raised as it is
+            raw = connection.connection.dbapi_connection
+            raise _translated(dialect, raw, connection.invalidate, plan.sql, parameters, exc) from exc
 
 
 _CONNECTION_KEY: Final = "lubmon.direct.connection"
@@ -269,16 +265,19 @@ def _cursor(connection: Connection) -> Any:
     return cast(Any, connection.connection.dbapi_connection).cursor()
 
 
-def _translated(connection: Connection, sql: str, parameters: Any, exc: Exception) -> Exception:
-    """The SQLAlchemy exception for a driver error (invalidating a lost connection); others unchanged."""
-    dialect = connection.dialect
-    dbapi = dialect.loaded_dbapi
-    if not isinstance(exc, dbapi.Error):
-        return exc
-    raw = connection.connection.dbapi_connection
+def _translated(
+    dialect: Dialect,
+    raw: Any,
+    invalidate: Callable[[BaseException], Any] | None,
+    sql: str,
+    parameters: Any,
+    exc: Any,  # an instance of the driver's DB-API Error
+) -> Exception:
+    """The SQLAlchemy exception for the driver error ``exc`` on the DB-API connection ``raw`` (None
+    before one existed), calling ``invalidate`` when the connection is lost."""
     lost = dialect.is_disconnect(exc, raw, None)
-    if lost:
-        connection.invalidate(exc)
+    if lost and invalidate is not None:
+        invalidate(exc)
     return _wrapped(dialect, sql, parameters, exc, lost)
 
 
