@@ -25,7 +25,7 @@ import hashlib
 import json
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
@@ -50,6 +50,16 @@ from models.identification.indicators import (
     STAGES,
     UNITS,
 )
+
+#: Bounds of the parameters in normalised units (0 and 1 are a feature's calibration min and max):
+#: means, range limits and the margin within +-NORMALISED_MAX, spreads (sigma, std, softness, the
+#: floor) within [SPREAD_MIN, NORMALISED_MAX]. A calibration built from data lies far inside them
+#: (the shipped one: 0-1.02 and 0.005-0.38); outside them the Gaussians over- or underflow and an
+#: assessment's probabilities come out NaN.
+NORMALISED_MAX: Final = 1e3
+SPREAD_MIN: Final = 1e-6
+#: The fastest stage change a calibration may assume: once a second (the shipped one: once in 24 h).
+RATE_MAX_PER_S: Final = 1.0
 
 
 def _per_stage(rows: tuple[tuple[float, ...], ...], features: Sequence[str]) -> dict[str, dict[str, float]]:
@@ -130,7 +140,15 @@ def _get(d: Any, path: str) -> Any:
     return cur
 
 
-def _num(d: Any, path: str, *, positive: bool = False, nonneg: bool = False) -> float:
+def _num(
+    d: Any,
+    path: str,
+    *,
+    positive: bool = False,
+    nonneg: bool = False,
+    at_least: float | None = None,
+    at_most: float | None = None,
+) -> float:
     v = _get(d, path)
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
         raise ModelInputError(f"calibration.{path} must be a finite number, got {v!r}")
@@ -138,6 +156,10 @@ def _num(d: Any, path: str, *, positive: bool = False, nonneg: bool = False) -> 
         raise ModelInputError(f"calibration.{path} must be > 0, got {v!r}")
     if nonneg and v < 0:
         raise ModelInputError(f"calibration.{path} must be >= 0, got {v!r}")
+    if at_least is not None and v < at_least:
+        raise ModelInputError(f"calibration.{path} must be >= {at_least:g}, got {v!r}")
+    if at_most is not None and v > at_most:
+        raise ModelInputError(f"calibration.{path} must be <= {at_most:g}, got {v!r}")
     return float(v)
 
 
@@ -149,12 +171,23 @@ def _int(d: Any, path: str, minimum: int) -> int:
 
 
 def _table(d: Any, path: str, features: Sequence[str], *, positive: bool) -> tuple[tuple[float, ...], ...]:
-    return tuple(tuple(_num(d, f"{path}.{f}.{s}", positive=positive) for s in STAGES) for f in features)
+    """A {feature: {stage: value}} table in normalised units: a spread (``positive``) within
+    [SPREAD_MIN, NORMALISED_MAX], any other value within +-NORMALISED_MAX."""
+    least = SPREAD_MIN if positive else -NORMALISED_MAX
+    return tuple(
+        tuple(
+            _num(d, f"{path}.{f}.{s}", positive=positive, at_least=least, at_most=NORMALISED_MAX)
+            for s in STAGES
+        )
+        for f in features
+    )
 
 
-def _names(d: Any, path: str, expected: Sequence[str]) -> None:
-    if list(_get(d, path)) != list(expected):
-        raise ModelInputError(f"calibration.{path} must be {list(expected)}")
+def _names(d: Any, path: str, expected: Sequence[str] | Mapping[str, str]) -> None:
+    value = _get(d, path)
+    want: Any = dict(expected) if isinstance(expected, Mapping) else list(expected)
+    if type(value) is not type(want) or value != want:
+        raise ModelInputError(f"calibration.{path} must be {want}, got {value!r}")
 
 
 def calibration_from_dict(d: Any) -> Calibration:
@@ -173,7 +206,9 @@ def calibration_from_dict(d: Any) -> Calibration:
             f"calibration.schema_version {d.get('schema_version')!r} is not supported "
             f"(expected {SCHEMA_VERSION})"
         )
+    _names(d, "methods", METHODS)
     _names(d, "stages", STAGES)
+    _names(d, "units", UNITS)
     _names(d, "indicators", INDICATORS)
     _names(d, "paper.features", PAPER_FEATURES)
     _names(d, "default.features", DEFAULT_FEATURES)
@@ -183,6 +218,8 @@ def calibration_from_dict(d: Any) -> Calibration:
         hi = _num(d, f"normalisation.ranges.{f}.max")
         if not hi > lo:
             raise ModelInputError(f"calibration.normalisation.ranges.{f}: max must be > min")
+        if not math.isfinite(hi - lo):
+            raise ModelInputError(f"calibration.normalisation.ranges.{f}: max - min must be finite")
         ranges.append((lo, hi))
     likelihood = str(_get(d, "default.likelihood"))
     if likelihood not in LIKELIHOODS:
@@ -204,7 +241,7 @@ def calibration_from_dict(d: Any) -> Calibration:
             raise ModelInputError(f"calibration.{key} must be an object")
     cal = Calibration(
         ranges=tuple(ranges),
-        margin=_num(d, "normalisation.margin", positive=True),
+        margin=_num(d, "normalisation.margin", positive=True, at_most=NORMALISED_MAX),
         paper=PaperParameters(
             window=_int(d, "paper.window", 2),
             mu=_table(d, "paper.membership_mu", PAPER_FEATURES, positive=False),
@@ -218,12 +255,16 @@ def calibration_from_dict(d: Any) -> Calibration:
             range_lower=lower,
             range_upper=upper,
             range_softness=_table(d, "default.range_softness", DEFAULT_FEATURES, positive=True),
-            spread_floor=_num(d, "default.spread_floor", positive=True),
+            spread_floor=_num(d, "default.spread_floor", at_least=SPREAD_MIN, at_most=NORMALISED_MAX),
             contamination=contamination,
             fusion=str(fusion),
             transition_rates_per_s=(
-                _num(d, f"default.transition_rates_per_s.{TRANSITIONS[0]}", nonneg=True),
-                _num(d, f"default.transition_rates_per_s.{TRANSITIONS[1]}", nonneg=True),
+                _num(
+                    d, f"default.transition_rates_per_s.{TRANSITIONS[0]}", nonneg=True, at_most=RATE_MAX_PER_S
+                ),
+                _num(
+                    d, f"default.transition_rates_per_s.{TRANSITIONS[1]}", nonneg=True, at_most=RATE_MAX_PER_S
+                ),
             ),
             initial_probabilities=init,  # type: ignore[arg-type]
         ),

@@ -37,7 +37,10 @@ from models.exceptions import ModelInputError
 STAGES: Final = ("good_lubrication", "normal_wear", "severe_wear")
 #: The measured indicators, in column order.
 INDICATORS: Final = ("oft", "wsr", "crf", "crfa")
-#: Units of the raw indicators and of the derived OFT slope.
+#: Units of the raw indicators and of the derived OFT slope, as written into calibration artifacts.
+#: CRFA's "1" is wrong: CRFA is a PSD value in (m/s^2)^2/Hz (docs/science/vibration.md). It stays,
+#: because these strings are part of every artifact's fingerprint (its ``calibration_id``), which each
+#: stored classifier state checks: changing it would orphan every calibration in use. Nothing reads it.
 UNITS: Final = {"oft": "m", "oft_slope": "m/s", "wsr": "m", "crf": "Hz", "crfa": "1"}
 #: Feature columns of the paper method (OFT enters as its slope, section 3.4).
 PAPER_FEATURES: Final = ("oft_slope", "wsr", "crf", "crfa")

@@ -237,6 +237,24 @@ def test_calibrations_are_validated_immutable_and_listed(api: Any) -> None:
         "detail"
     ]
     assert "normalisation.margin" in detail
+    # Found by a review: a list field of another type was a 500, and a rate that overflows over an
+    # observation gap was stored, then gave assessments with status ok and NaN probabilities.
+    untyped = {k: v for k, v in {**other, "stages": None}.items() if k != "calibration_id"}
+    assert (
+        "calibration.stages must be"
+        in api.problem(api.client.put("/v1/calibrations/untyped", json=untyped), 422, "invalid-calibration")[
+            "detail"
+        ]
+    )
+    rates = dict.fromkeys(other["default"]["transition_rates_per_s"], 1e308)
+    runaway = {**other, "default": {**other["default"], "transition_rates_per_s": rates}}
+    del runaway["calibration_id"]
+    assert (
+        "transition_rates_per_s"
+        in api.problem(api.client.put("/v1/calibrations/runaway", json=runaway), 422, "invalid-calibration")[
+            "detail"
+        ]
+    )
     assert [c["name"] for c in api.get("/v1/calibrations").json()["items"]] == ["default", "fast-prior"]
     read = CalibrationOut.model_validate(api.get("/v1/calibrations/fast-prior").json())
     assert read.artifact == other

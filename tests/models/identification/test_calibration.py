@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import copy
+import itertools
 import json
+import math
 from typing import Any
 
 import numpy as np
@@ -13,6 +15,7 @@ from models.exceptions import ModelInputError
 from models.identification import (
     Calibration,
     CalibrationSettings,
+    artifact,
     build_calibration,
     calibration_from_dict,
     calibration_from_json,
@@ -23,6 +26,7 @@ from models.identification import (
 )
 from models.identification.calibration import calibration_features
 from models.identification.indicators import RANGE_FEATURES
+from models.identification.streaming import ClassifierState
 from models.identification.tables import labelled_samples_from_columns
 
 
@@ -128,6 +132,20 @@ def _mutated(cal: Calibration, path: str, value: Any) -> dict[str, Any]:
         ("default.transition_rates_per_s.normal_wear->severe_wear", -1.0, "must be >= 0"),
         ("default.initial_probabilities.normal_wear", 0.5, "sum to 1"),
         ("stages", ["a", "b", "c"], "stages must be"),
+        ("stages", None, "stages must be"),  # was a TypeError (a 500 on upload)
+        ("indicators", 4, "indicators must be"),
+        ("paper.features", True, r"paper\.features must be"),
+        ("default.features", "oft", r"default\.features must be"),
+        ("methods", "x", "methods must be"),
+        ("units", None, "units must be"),
+        ("units", {"oft": "m"}, "units must be"),
+        # Bounds: beyond them an assessment's probabilities come out NaN (test below).
+        ("default.transition_rates_per_s.good_lubrication->normal_wear", 1e308, "must be <= 1"),
+        ("default.gaussian_std.crf.normal_wear", 1e-300, "must be >= 1e-06"),
+        ("paper.membership_sigma.wsr.severe_wear", 1e308, "must be <= 1000"),
+        ("default.gaussian_mean.wsr.good_lubrication", -1e308, "must be >= -1000"),
+        ("default.spread_floor", 1e-9, "spread_floor must be >= 1e-06"),
+        ("normalisation.margin", 1e308, "margin must be <= 1000"),
         ("provenance", [], "provenance must be an object"),
     ],
 )
@@ -136,6 +154,68 @@ def test_validation_names_the_offending_field(
 ) -> None:
     with pytest.raises(ModelInputError, match=message):
         calibration_from_dict(_mutated(calibration, path, value))
+
+
+def _at(cal: Calibration, mean: float, spread: float, rate: float, margin: float) -> dict[str, Any]:
+    """The artifact with every mean-like entry at ``mean``, every spread at ``spread``, both rates at
+    ``rate`` and the margin at ``margin`` (range_upper kept >= range_lower)."""
+    d = copy.deepcopy(calibration_to_dict(cal))
+    tables = {
+        ("paper", "membership_mu"): mean,
+        ("default", "gaussian_mean"): mean,
+        ("default", "range_lower"): mean,
+        ("paper", "membership_sigma"): spread,
+        ("default", "gaussian_std"): spread,
+        ("default", "range_softness"): spread,
+    }
+    for (section, key), value in tables.items():
+        for row in d[section][key].values():
+            for stage in row:
+                row[stage] = value
+    for row in d["default"]["range_upper"].values():
+        for stage in row:
+            row[stage] = max(row[stage], mean)
+    d["default"]["spread_floor"] = spread
+    d["default"]["transition_rates_per_s"] = dict.fromkeys(d["default"]["transition_rates_per_s"], rate)
+    d["normalisation"]["margin"] = margin
+    return d
+
+
+def test_every_calibration_within_the_bounds_gives_finite_assessments(calibration: Calibration) -> None:
+    """The corners of the accepted parameter box, fed extreme indicators and gaps: every probability,
+    membership and weight is finite. Unbounded, the same sweep gives NaN probabilities (1e308 rates,
+    1e-300 spreads: 776 of 2560 assessments when this test was written), which the service stored as
+    an assessment with status ok and no probabilities."""
+    rng = np.random.default_rng(0)
+    values = [1e-300, 1e-12, 6e-7, 1.0, 3300.0, 1e300]
+    corners = itertools.product(
+        (-artifact.NORMALISED_MAX, 0.5, artifact.NORMALISED_MAX),
+        (artifact.SPREAD_MIN, artifact.NORMALISED_MAX),
+        (0.0, artifact.RATE_MAX_PER_S),
+        (1e-3, artifact.NORMALISED_MAX),
+    )
+    count = 0
+    for mean, spread, rate, margin in corners:
+        cal = calibration_from_dict(_at(calibration, mean, spread, rate, margin))
+        for method in ("default", "paper"):
+            state, t = ClassifierState(cal, method), 0.0
+            for _ in range(20):
+                t += float(rng.choice([0.0, 1.0, 300.0, 1e10]))
+                a = state.update(
+                    t, **{k: float(rng.choice(values)) for k in ("oft_m", "wsr_m", "crf_hz", "crfa")}
+                )
+                numbers = [*a.probabilities.values(), *(v for v in a.weights.values() if v is not None)]
+                numbers += [v for row in a.memberships.values() for v in (row or {}).values()]
+                assert all(math.isfinite(v) for v in numbers), (mean, spread, rate, margin, method, a)
+                count += 1
+    assert count == 48 * 20
+
+
+def test_a_range_wider_than_a_float_is_refused(calibration: Calibration) -> None:
+    d = _mutated(calibration, "normalisation.ranges.crf.min", -1e308)
+    d["normalisation"]["ranges"]["crf"]["max"] = 1e308
+    with pytest.raises(ModelInputError, match=r"ranges\.crf: max - min must be finite"):
+        calibration_from_dict(d)
 
 
 def test_tampered_artifact_is_refused(calibration: Calibration) -> None:
