@@ -218,11 +218,13 @@ def get_history(
     ] = None,
 ) -> Response:
     start, end = _time(since, "since"), _time(until, "until")
+    if start is not None and end is not None and start > end:
+        raise invalid(("query", "until"), f"until ({until}) is before since ({since})", "value_error")
     after = None if cursor is None else decode_cursor(cursor)
     if limit is not None and limit > settings.history_max_limit:
         raise invalid(("query", "limit"), f"at most {settings.history_max_limit}", "less_than_equal")
     repositories.get_asset(session, asset_id=asset_id)
-    if CSV_MEDIA_TYPE in request.headers.get("accept", ""):
+    if wants_csv(request.headers.get("accept", "")):
         if limit is None:
             stream = _csv_stream(request.state.sessions, asset_id, after, start, end)
             return StreamingResponse(stream, media_type=f"{CSV_MEDIA_TYPE}; charset=utf-8")
@@ -240,6 +242,28 @@ def get_history(
         "next_cursor": None if next_position is None else encode_cursor(next_position),
     }
     return Response(orjson.dumps(body), media_type=JSON_MEDIA_TYPE)
+
+
+def wants_csv(accept: str) -> bool:
+    """Whether an Accept header prefers CSV to JSON (RFC 9110 section 12.5.1: the highest q wins, q=0
+    means not acceptable; a tie goes to CSV, the one named on purpose). No header means JSON."""
+    best = {"csv": 0.0, "json": 0.0}
+    for part in accept.split(","):
+        media, *params = (piece.strip() for piece in part.split(";"))
+        media = media.lower()
+        q = 1.0
+        for param in params:
+            key, _, value = param.partition("=")
+            if key.strip().lower() == "q":
+                try:
+                    q = min(max(float(value), 0.0), 1.0)
+                except ValueError:
+                    q = 0.0
+        if media in (CSV_MEDIA_TYPE, "text/*"):
+            best["csv"] = max(best["csv"], q)
+        if media in (JSON_MEDIA_TYPE, "application/*", "*/*"):
+            best["json"] = max(best["json"], q)
+    return best["csv"] > 0 and best["csv"] >= best["json"]
 
 
 @router.get(

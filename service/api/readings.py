@@ -186,7 +186,7 @@ async def post_vibration(
     request: Request, asset_id: str, pipeline: PipelineDep, settings: SettingsDep
 ) -> Response:
     given = media_type(request)
-    query = validate(VibrationQuery, dict(request.query_params), loc=("query",)).model_dump()
+    query = _vibration_query(request)
     keep_raw = settings.raw_retention_s > 0
     if given == OCTET_STREAM:
         missing = [name for name in ("sample_rate_hz", "dtype", "measured_at") if query[name] is None]
@@ -209,6 +209,29 @@ async def post_vibration(
             pipeline, asset_id, lambda: ([_json_window(body, settings.max_samples, keep_raw)], False)
         )
     raise refuse_media_type(given, OCTET_STREAM, JSON_MEDIA_TYPE)
+
+
+_QUERY_NAMES: Final = tuple(VibrationQuery.model_fields)
+
+
+def _vibration_query(request: Request) -> dict[str, Any]:
+    """The query string as VibrationQuery's fields. Unlike FastAPI, which ignores unknown parameters
+    and takes the last of a repeated one, an unknown or repeated parameter is a 422: a gateway that
+    sends ``sample_rate_hz`` twice, or misspells it, would otherwise store a window whose CRF is off by
+    the ratio of the rates."""
+    items = request.query_params.multi_items()
+    seen: set[str] = set()
+    for name, _ in items:
+        if name not in VibrationQuery.model_fields:
+            raise invalid(
+                ("query", name),
+                f"unknown query parameter; known: {', '.join(_QUERY_NAMES)}",
+                "extra_forbidden",
+            )
+        if name in seen:
+            raise invalid(("query", name), "given more than once; give each parameter once", "repeated")
+        seen.add(name)
+    return validate(VibrationQuery, dict(items), loc=("query",)).model_dump()
 
 
 def _json_window(body: bytes, max_samples: int, keep_raw: bool) -> IncomingReading:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal, Self
+from typing import Any, Final, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -22,6 +22,17 @@ from service.schemas.common import (
 VibrationUnit = Literal["g", "m/s2"]
 SampleDtype = Literal["float32", "float64"]
 
+#: Bounds of the operating context stored with a reading: physical limits (absolute zero; a normal
+#: load presses, it cannot pull) and magnitudes far beyond any rolling-sliding contact. The sliding
+#: speed has a sign (the direction of slip).
+SPEED_LIMIT_M_S: Final = 1e3
+LOAD_MAX_N: Final = 1e9
+TEMPERATURE_MIN_C: Final = -273.15
+TEMPERATURE_MAX_C: Final = 1e4
+_SPEED: Final = f"Sliding speed at the time [m/s], within +-{SPEED_LIMIT_M_S:g}."
+_LOAD: Final = f"Normal load at the time [N], 0 to {LOAD_MAX_N:g}."
+_TEMPERATURE: Final = f"Oil temperature at the time [°C], {TEMPERATURE_MIN_C:g} to {TEMPERATURE_MAX_C:g}."
+
 
 class ReadingMeta(ApiModel):
     """What every reading carries besides its data."""
@@ -36,9 +47,13 @@ class ReadingMeta(ApiModel):
         examples=["gw7-000123"],
     )
     measured_at: Rfc3339 = Field(description="When the reading was measured (RFC 3339 with zone).")
-    speed_m_s: FiniteFloat | None = Field(default=None, description="Sliding speed at the time [m/s].")
-    load_n: FiniteFloat | None = Field(default=None, description="Normal load at the time [N].")
-    temperature_c: FiniteFloat | None = Field(default=None, description="Oil temperature at the time [°C].")
+    speed_m_s: FiniteFloat | None = Field(
+        default=None, ge=-SPEED_LIMIT_M_S, le=SPEED_LIMIT_M_S, description=_SPEED
+    )
+    load_n: FiniteFloat | None = Field(default=None, ge=0, le=LOAD_MAX_N, description=_LOAD)
+    temperature_c: FiniteFloat | None = Field(
+        default=None, ge=TEMPERATURE_MIN_C, le=TEMPERATURE_MAX_C, description=_TEMPERATURE
+    )
 
 
 class VibrationWindow(ReadingMeta):
@@ -294,8 +309,8 @@ class VibrationQuery(BaseModel):
     The route validates it itself rather than declaring nine FastAPI query parameters: FastAPI inspects
     every declared parameter's annotation anew on each request, which cost about a third of the CPU of
     the whole request path (cProfile of an exact repeat through the ASGI app) on the binary fast path.
-    Errors are the same 422 validation errors, located at ``("query", name)``; unknown parameters are
-    ignored, as FastAPI ignores them.
+    Errors are the same 422 validation errors, located at ``("query", name)``. Unknown and repeated
+    parameters are refused too (FastAPI would ignore them, or take the last).
     """
 
     model_config = ConfigDict(extra="ignore")
@@ -315,6 +330,20 @@ class VibrationQuery(BaseModel):
         description=f"RFC 3339 time with zone. {_QUERY}",
         examples=["2026-03-01T12:00:00Z"],
     )
-    speed_m_s: float | None = Field(default=None, allow_inf_nan=False, description=f"[m/s]. {_QUERY}")
-    load_n: float | None = Field(default=None, allow_inf_nan=False, description=f"[N]. {_QUERY}")
-    temperature_c: float | None = Field(default=None, allow_inf_nan=False, description=f"[°C]. {_QUERY}")
+    speed_m_s: float | None = Field(
+        default=None,
+        ge=-SPEED_LIMIT_M_S,
+        le=SPEED_LIMIT_M_S,
+        allow_inf_nan=False,
+        description=f"{_SPEED} {_QUERY}",
+    )
+    load_n: float | None = Field(
+        default=None, ge=0, le=LOAD_MAX_N, allow_inf_nan=False, description=f"{_LOAD} {_QUERY}"
+    )
+    temperature_c: float | None = Field(
+        default=None,
+        ge=TEMPERATURE_MIN_C,
+        le=TEMPERATURE_MAX_C,
+        allow_inf_nan=False,
+        description=f"{_TEMPERATURE} {_QUERY}",
+    )

@@ -208,6 +208,9 @@ def test_history_pages_by_cursor_filters_by_time_and_streams_csv(api: Any) -> No
     api.problem(api.history("p", cursor="garbage"), 422, "validation-error")
     api.problem(api.history("p", since="yesterday"), 422, "validation-error")
     api.problem(api.history("p", limit=100_000), 422, "validation-error")
+    backwards = api.history("p", since="2025-06-01T01:00:00Z", until="2025-06-01T00:20:00Z")
+    assert "is before since" in api.problem(backwards, 422, "validation-error")["errors"][0]["msg"]
+    assert api.history("p", since="2025-06-01T00:20:00Z", until="2025-06-01T00:20:00Z").json()["items"] == []
     csv_response = api.get("/v1/assets/p/history", headers={"accept": "text/csv"})
     assert csv_response.headers["content-type"].startswith("text/csv")
     lines = csv_response.text.splitlines()
@@ -217,6 +220,23 @@ def test_history_pages_by_cursor_filters_by_time_and_streams_csv(api: Any) -> No
     paged = api.get("/v1/assets/p/history", params={"limit": 10}, headers={"accept": "text/csv"})
     assert len(paged.text.splitlines()) == 11
     assert "x-next-cursor" in paged.headers
+    # Content negotiation by q-value (RFC 9110 section 12.5.1); found by a review, which got CSV for
+    # "text/csv;q=0".
+    for accept, csv_wanted in [
+        ("text/csv", True),
+        ("text/csv;q=0", False),
+        ("text/csv;q=0.5, application/json", False),
+        ("application/json;q=0.4, text/csv;q=0.9", True),
+        ("text/*", True),
+        ("text/csv, */*", True),
+        ("*/*", False),
+        ("application/xml", False),
+        ("text/csv;q=abc", False),
+    ]:
+        got = api.get("/v1/assets/p/history", params={"limit": 2}, headers={"accept": accept})
+        assert got.headers["content-type"].startswith("text/csv" if csv_wanted else "application/json"), (
+            accept
+        )
 
 
 def test_calibrations_are_validated_immutable_and_listed(api: Any) -> None:

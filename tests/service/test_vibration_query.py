@@ -40,9 +40,30 @@ def declared_app() -> FastAPI:
         measured_at: Annotated[
             str | None, Query(description=f"RFC 3339 time with zone. {Q}", examples=["2026-03-01T12:00:00Z"])
         ] = None,
-        speed_m_s: Annotated[float | None, Query(allow_inf_nan=False, description=f"[m/s]. {Q}")] = None,
-        load_n: Annotated[float | None, Query(allow_inf_nan=False, description=f"[N]. {Q}")] = None,
-        temperature_c: Annotated[float | None, Query(allow_inf_nan=False, description=f"[°C]. {Q}")] = None,
+        speed_m_s: Annotated[
+            float | None,
+            Query(
+                ge=-1e3,
+                le=1e3,
+                allow_inf_nan=False,
+                description=f"Sliding speed at the time [m/s], within +-1000. {Q}",
+            ),
+        ] = None,
+        load_n: Annotated[
+            float | None,
+            Query(
+                ge=0, le=1e9, allow_inf_nan=False, description=f"Normal load at the time [N], 0 to 1e+09. {Q}"
+            ),
+        ] = None,
+        temperature_c: Annotated[
+            float | None,
+            Query(
+                ge=-273.15,
+                le=1e4,
+                allow_inf_nan=False,
+                description=f"Oil temperature at the time [°C], -273.15 to 10000. {Q}",
+            ),
+        ] = None,
     ) -> dict[str, Any]:
         return {}
 
@@ -67,6 +88,9 @@ BAD_QUERIES = [
     {"speed_m_s": "Infinity"},
     {"load_n": "1e400"},
     {"temperature_c": "warm"},
+    {"temperature_c": "-1000"},  # below absolute zero
+    {"load_n": "-5"},
+    {"speed_m_s": "1e308"},
     {"sample_rate_hz": "0", "dtype": "int8", "load_n": "nan"},  # several errors at once, in field order
 ]
 
@@ -87,3 +111,26 @@ def test_bad_query_values_get_fastapis_errors(query: dict[str, str], app_setting
     assert got.json()["type"].endswith("/validation-error")
     want = [(tuple(e["loc"]), e["type"], e["msg"]) for e in expected.json()["detail"]]
     assert [(tuple(e["loc"]), e["type"], e["msg"]) for e in got.json()["errors"]] == want
+
+
+@pytest.mark.parametrize(
+    ("query", "loc", "kind"),
+    [
+        ("sample_rate_hz=25600&sample_rate_hz=12800", "sample_rate_hz", "repeated"),
+        ("sample_rate_hz=25600&samplerate=12800", "samplerate", "extra_forbidden"),
+        ("foo=bar", "foo", "extra_forbidden"),
+    ],
+)
+def test_unknown_and_repeated_query_parameters_are_refused(
+    query: str, loc: str, kind: str, app_settings: Settings
+) -> None:
+    """Where lubmon departs from FastAPI on purpose: FastAPI ignores an unknown parameter and takes the
+    last of a repeated one, which would store a window under a rate the gateway may not have meant."""
+    with TestClient(create_app(app_settings)) as client:
+        got = client.post(
+            f"/v1/assets/a/vibration?{query}&dtype=float32&measured_at=2026-03-01T12:00:00Z",
+            content=b"\0" * 8,
+            headers={"content-type": "application/octet-stream"},
+        )
+    assert got.status_code == 422, got.text
+    assert [(tuple(e["loc"]), e["type"]) for e in got.json()["errors"]] == [(("query", loc), kind)]
