@@ -195,7 +195,15 @@ def normalise_database_url(url: str, *, data_dir: Path) -> str:
         parsed = make_url(url)
     except ArgumentError as exc:
         raise ValueError(f"database_url is not a database URL: {exc}") from None
-    backend, driver = parsed.get_backend_name(), parsed.get_driver_name()
+    # The backend first: the driver name of a URL without one comes from loading its dialect, and
+    # SQLAlchemy cannot load a dialect it does not know (NoSuchModuleError instead of a message).
+    backend = parsed.get_backend_name()
+    if backend not in ("sqlite", "postgresql"):
+        raise ValueError(
+            f"database_url: unsupported database {backend!r}; lubmon supports sqlite:///PATH and "
+            "postgresql+psycopg://USER@HOST:PORT/DB"
+        )
+    driver = parsed.get_driver_name()
     if backend == "sqlite":
         if driver != "pysqlite":
             raise ValueError(f"database_url: SQLite is supported through the sqlite3 module, not {driver!r}")
@@ -207,13 +215,9 @@ def normalise_database_url(url: str, *, data_dir: Path) -> str:
         if not path.is_absolute():
             path = path.resolve()
         return parsed.set(database=str(path)).render_as_string(hide_password=False)
-    if backend == "postgresql":
-        if driver != "psycopg":
-            raise ValueError(
-                f"database_url: use postgresql+psycopg:// (psycopg 3), not the {driver!r} driver"
-            )
-        return parsed.render_as_string(hide_password=False)
-    raise ValueError(f"database_url: unsupported database {backend!r}; use sqlite or postgresql")
+    if driver != "psycopg":
+        raise ValueError(f"database_url: use postgresql+psycopg:// (psycopg 3), not the {driver!r} driver")
+    return parsed.render_as_string(hide_password=False)
 
 
 def available_cpus(

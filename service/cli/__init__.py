@@ -33,7 +33,9 @@ EXIT_STATUS = textwrap.fill(
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every subcommand module registered."""
-    parser = argparse.ArgumentParser(
+    from service.cli._options import LubmonArgumentParser
+
+    parser = LubmonArgumentParser(
         prog="lubmon",
         description=(
             "lubmon: online lubrication condition monitoring. It computes oil film thickness, wear "

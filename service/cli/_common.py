@@ -5,13 +5,15 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from service.settings import Settings
+from service.settings import ENV_PREFIX, Settings
 
 
 def load_settings(**overrides: Any) -> Settings | None:
     """Settings from the environment with command-line ``overrides`` (None values ignored).
 
-    Prints what is wrong and returns None when the configuration does not validate.
+    Each keyword is the field of a command-line option (``port`` for ``--port``). Prints what is wrong
+    and returns None when the configuration does not validate; a message names the option when the
+    value came from the command line, else the ``LUBMON_`` variable.
     """
     from pydantic import ValidationError
 
@@ -22,5 +24,8 @@ def load_settings(**overrides: Any) -> Settings | None:
         print("lubmon: invalid configuration:", file=sys.stderr)
         for error in exc.errors():
             field = ".".join(str(part) for part in error["loc"]) or "settings"
-            print(f"  LUBMON_{field.upper()}: {error['msg']}", file=sys.stderr)
+            name = "--" + field.replace("_", "-") if field in given else ENV_PREFIX + field.upper()
+            # A validator's ValueError arrives as "Value error, <field>: <why>"; the name says the rest.
+            message = error["msg"].removeprefix("Value error, ").removeprefix(f"{field}: ")
+            print(f"  {name}: {message}", file=sys.stderr)
         return None

@@ -22,6 +22,8 @@ STAGE_COLOURS = {"good_lubrication": "#d8ecd3", "normal_wear": "#fbe7c2", "sever
 #: The web page's stage colours, for lines and markers.
 STAGE_LINE_COLOURS = {"good_lubrication": "#1e7b34", "normal_wear": "#c77700", "severe_wear": "#c62828"}
 DPI = 110
+#: File types the figures can be written as (matplotlib's Agg canvas, chosen by the file's suffix).
+PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff")
 
 
 def _pyplot() -> Any:

@@ -17,6 +17,7 @@ import argparse
 import csv
 import hashlib
 import importlib
+import io
 import json
 import sys
 from collections.abc import Callable, Mapping, Sequence
@@ -24,6 +25,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from service.cli._files import check_output_file, read_input_text
 from service.cli.simulate import SCENARIOS, add_scenario_options, run_scenario
 
 
@@ -31,22 +33,29 @@ class SimulationUnavailableError(RuntimeError):
     """models.degradation is missing or does not offer the interface calibrate needs."""
 
 
-def read_csv_columns(path: Path) -> dict[str, list[str]]:
-    """Read a CSV file with a header row into columns of strings (empty cells stay empty)."""
-    with path.open(newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise ValueError(f"{path} is empty") from None
-        cols: dict[str, list[str]] = {h: [] for h in header}
-        for line, row in enumerate(reader, start=2):
-            if not row:
-                continue
-            if len(row) != len(header):
-                raise ValueError(f"{path}:{line}: {len(row)} fields, the header has {len(header)}")
-            for h, v in zip(header, row, strict=True):
-                cols[h].append(v)
+def read_csv_columns(path: Path, option: str = "--data") -> dict[str, list[str]]:
+    """Read a CSV file with a header row into columns of strings (empty cells stay empty).
+
+    Raises ValueError naming ``option`` and the path when the file cannot be read, is not UTF-8 text,
+    is empty or has no row after the header: every command that reads samples refuses those alike.
+    """
+    reader = csv.reader(io.StringIO(read_input_text(path, option, "CSV"), newline=""))
+    try:
+        header = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise ValueError(f"{option} {path}: the file is empty") from None
+    cols: dict[str, list[str]] = {h: [] for h in header}
+    rows = 0
+    for line, row in enumerate(reader, start=2):
+        if not row:
+            continue
+        if len(row) != len(header):
+            raise ValueError(f"{path}:{line}: {len(row)} fields, the header has {len(header)}")
+        for h, v in zip(header, row, strict=True):
+            cols[h].append(v)
+        rows += 1
+    if rows == 0:
+        raise ValueError(f"{option} {path}: no samples, only a header row")
     return cols
 
 
@@ -137,6 +146,17 @@ def _handle(args: argparse.Namespace) -> int:
     out = Path(args.out)
     simulated_settings: dict[str, Any] | None = None
     try:
+        # Everything the command line names is checked before the work, so a mistake costs no run.
+        check_output_file(out, "--out")
+        given_settings = None
+        if args.feature_settings:
+            settings_path = Path(args.feature_settings)
+            try:
+                given_settings = json.loads(read_input_text(settings_path, "--feature-settings", "JSON"))
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"--feature-settings {settings_path}: not JSON ({exc})") from None
+            if not isinstance(given_settings, dict):
+                raise ValueError("--feature-settings must hold a JSON object")
         if args.data is not None:
             path = Path(args.data)
             columns: Mapping[str, Sequence[object]] = read_csv_columns(path)
@@ -161,11 +181,7 @@ def _handle(args: argparse.Namespace) -> int:
                 "physics_inputs": run.physics_inputs(),
             }
             simulated_settings = run.settings.feature_settings()
-        feature_settings = simulated_settings
-        if args.feature_settings:
-            feature_settings = json.loads(Path(args.feature_settings).read_text())
-        if feature_settings is not None and not isinstance(feature_settings, dict):
-            raise ValueError("--feature-settings must hold a JSON object")
+        feature_settings = simulated_settings if given_settings is None else given_settings
         cal = write_calibration(
             columns,
             out,

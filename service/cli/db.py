@@ -47,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     if settings is None:
         return 2
 
+    from alembic.util import CommandError
     from sqlalchemy.exc import SQLAlchemyError
 
     from service.db import migrate
@@ -74,6 +75,19 @@ def run(args: argparse.Namespace) -> int:
             for difference in differences:
                 print(f"  differs from the declared schema: {difference}")
             return 1 if differences else 0
+    except migrate.UnknownRevisionError as exc:
+        ids = migrate.revision_ids()
+        known = ", ".join((*ids[:-1], f"{ids[-1]} (head)")) if ids else "none"
+        print(
+            f"lubmon db: {exc}; the revisions are {known}, and 'base' is before the first "
+            "('lubmon db current' shows the database's)",
+            file=sys.stderr,
+        )
+        return 2
+    except CommandError as exc:  # a target Alembic refuses, such as a relative step beyond the history
+        first_line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"lubmon db: {first_line} ('lubmon db current' shows the database's revision)", file=sys.stderr)
+        return 2
     except SQLAlchemyError as exc:
         first_line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"lubmon db: cannot use {where}: {first_line}", file=sys.stderr)

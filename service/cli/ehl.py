@@ -171,12 +171,16 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(out))
         return 0
     width = max(len(k) for k in out)
+    # JSON keeps null; the text says why a value is missing (only smooth surfaces have none so far).
+    missing = "n/a (smooth surfaces: no --sq given)" if args.sq is None else "n/a"
     for key, value in out.items():
         if isinstance(value, dict):
             for sub, sub_value in value.items():
                 print(f"{sub:<{width}}  {sub_value:.6g}")
         elif isinstance(value, float):
             print(f"{key:<{width}}  {value:.6g}")
+        elif value is None:
+            print(f"{key:<{width}}  {missing}")
         else:
             print(f"{key:<{width}}  {value}")
     return 0

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from service.cli._files import check_output_dir, check_output_file, read_input_text
 from service.cli._plots import write_identification_plots as write_plots
 from service.cli.calibrate import read_csv_columns
 
@@ -24,7 +25,10 @@ def load_calibration(spec: str, mean_dwell_s: Sequence[float] | None = None) -> 
     """The artifact at path ``spec`` (or the shipped one for 'default'), with its prior replaced if given."""
     from models.identification import calibration_from_json, load_default_calibration, with_prior
 
-    cal = load_default_calibration() if spec == "default" else calibration_from_json(Path(spec).read_text())
+    if spec == "default":
+        cal = load_default_calibration()
+    else:
+        cal = calibration_from_json(read_input_text(Path(spec), "--calibration", "JSON"))
     if mean_dwell_s is not None:
         cal = with_prior(cal, mean_dwell_s=(mean_dwell_s[0], mean_dwell_s[1]))
     return cal
@@ -98,6 +102,10 @@ def _handle(args: argparse.Namespace) -> int:
     from models.exceptions import ModelInputError
 
     try:
+        if args.predictions:
+            check_output_file(Path(args.predictions), "--predictions")
+        if args.plots:
+            check_output_dir(Path(args.plots), "--plots")
         cal, table, result, sc = evaluate_args(args)
         if args.predictions:
             write_predictions(Path(args.predictions), table, result)

@@ -19,7 +19,8 @@ While no key exists lubmon serves only on loopback and asks no key; once one exi
 commands:
   create --name NAME --scope SCOPE [--scope SCOPE ...]   make a key and print it (once)
   list                                                   print id, name, scopes, created, revoked
-  revoke KEY_ID                                          revoke a key (takes effect at once)"""
+  revoke KEY_ID                                          revoke a key; a running service refuses it
+                                                         within LUBMON_AUTH_CACHE_S (default 1 s)"""
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -79,20 +80,26 @@ def run(args: argparse.Namespace) -> int:
         elif args.keys_command == "list":
             with sessions.read() as session:
                 keys = repositories.list_api_keys(session)
-            print("key_id        scopes                     created                     revoked  name")
+            line = "{:<12}  {:<25}  {:<26}  {:<26}  {}"
+            print(line.format("key_id", "scopes", "created", "revoked", "name"))
             for row in keys:
                 revoked = row.revoked_at.isoformat(timespec="seconds") if row.revoked_at else "-"
                 created = row.created_at.isoformat(timespec="seconds")
-                print(f"{row.key_id}  {','.join(row.scopes):<25}  {created:<26}  {revoked}  {row.name}")
+                print(line.format(row.key_id, ",".join(row.scopes), created, revoked, row.name))
         else:
             with sessions.write() as session, session.begin():
                 key = repositories.get_api_key(session, key_id=args.key_id)
                 if key is None:
                     print(f"lubmon keys: no key with id {args.key_id!r}", file=sys.stderr)
                     return 1
-                if key.revoked_at is None:
+                revoked_before = key.revoked_at
+                if revoked_before is None:
                     key.revoked_at = utc_now()
-            print(f"revoked key {args.key_id}")
+            if revoked_before is None:
+                print(f"revoked key {args.key_id}")
+            else:
+                when = revoked_before.isoformat(timespec="seconds")
+                print(f"key {args.key_id} was already revoked (at {when}); nothing changed")
     except SQLAlchemyError as exc:
         first_line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"lubmon keys: cannot use {describe_url(settings.database_url)}: {first_line}", file=sys.stderr)

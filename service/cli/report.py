@@ -22,6 +22,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from service.cli._files import check_output_dir
 from service.cli.evaluate import add_data_options, evaluate_args, score_report
 
 FIGURES = (
@@ -161,6 +162,11 @@ def _handle(args: argparse.Namespace) -> int:
     from service.cli._plots import plot_indicators, write_identification_plots
 
     out = Path(args.out)
+    try:
+        check_output_dir(out, "--out")
+    except ValueError as exc:
+        print(f"lubmon report: {exc}", file=sys.stderr)
+        return 2
     # Shown only when the work takes longer than a second (tqdm's delay).
     with tqdm(total=4, desc="lubmon report", unit="step", file=sys.stderr, delay=1.0) as bar:
         try:

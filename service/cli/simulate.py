@@ -25,7 +25,8 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
-from service.cli._plots import STAGE_COLOURS, plot_indicators
+from service.cli._files import check_output_dir, check_output_file
+from service.cli._plots import PLOT_SUFFIXES, STAGE_COLOURS, plot_indicators
 
 SCENARIOS = ("paper-simulation", "paper-rig")
 #: Nominal start of a simulated run: sample times are offsets from it in the sidecars.
@@ -115,9 +116,14 @@ def run_scenario(args: argparse.Namespace) -> Any:
 
     from models.degradation import simulate
 
-    bar = tqdm(desc=f"simulating {args.scenario}", unit="sample", file=sys.stderr)
+    # The bar starts with the first sample, after simulate has checked the scenario, its options and
+    # the seed: an invalid option gives its message alone, without an empty bar drawn before it.
+    bars: list[Any] = []
 
     def progress(done: int, total: int) -> None:
+        if not bars:
+            bars.append(tqdm(desc=f"simulating {args.scenario}", unit="sample", total=total, file=sys.stderr))
+        bar = bars[0]
         bar.total = total
         bar.n = done
         bar.refresh()
@@ -132,18 +138,35 @@ def run_scenario(args: argparse.Namespace) -> Any:
             progress=progress,
         )
     finally:
-        bar.close()
+        for bar in bars:
+            bar.close()
+
+
+def parse_start(text: str) -> datetime:
+    """The ``--start`` time (UTC when it has no offset); ValueError in words a user understands."""
+    try:
+        start = datetime.fromisoformat(text)
+    except ValueError:
+        raise ValueError(
+            f"--start: {text!r} is not an ISO 8601 / RFC 3339 time such as 2025-06-01T00:00:00Z"
+        ) from None
+    return start if start.tzinfo is not None else start.replace(tzinfo=UTC)
 
 
 def _handle(args: argparse.Namespace) -> int:
     from models.exceptions import ConvergenceError, ModelInputError
 
     try:
-        start = datetime.fromisoformat(args.start)
-        if start.tzinfo is None:
-            start = start.replace(tzinfo=UTC)
-        run = run_scenario(args)
+        start = parse_start(args.start)
+        # Every output is checked before the run, so a mistyped path costs no simulation and a failing
+        # run writes nothing.
         out = Path(args.out)
+        check_output_file(out, "--out")
+        if args.plot:
+            check_output_file(Path(args.plot), "--plot", suffixes=PLOT_SUFFIXES)
+        if args.windows:
+            check_output_dir(Path(args.windows), "--windows")
+        run = run_scenario(args)
         write_columns_csv(out, run.to_columns())
         written = [str(out)]
         if args.plot:

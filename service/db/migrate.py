@@ -30,6 +30,7 @@ from alembic.autogenerate import compare_metadata
 from alembic.config import Config
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
+from alembic.util import CommandError
 from sqlalchemy import text
 from sqlalchemy.engine import Connection, make_url
 from sqlalchemy.exc import SQLAlchemyError
@@ -157,14 +158,44 @@ def _sqlite_migration_lock(database: Path) -> Iterator[None]:
             fcntl.flock(lock_file, fcntl.LOCK_UN)
 
 
+class UnknownRevisionError(ValueError):
+    """A migration target that names no revision of the migration scripts."""
+
+    def __init__(self, revision: str) -> None:
+        super().__init__(f"unknown revision {revision!r}")
+        self.revision = revision
+
+
+def revision_ids() -> tuple[str, ...]:
+    """The revisions of the migration scripts, oldest first."""
+    script = ScriptDirectory.from_config(alembic_config())
+    return tuple(reversed([s.revision for s in script.walk_revisions()]))
+
+
+def check_revision(revision: str) -> None:
+    """Raise :class:`UnknownRevisionError` unless ``revision`` names a revision of the scripts.
+
+    Ids, ``head``, ``heads`` and ``base`` are checked here, before a lock is taken or a database file
+    made; relative targets (``+1``, ``-1``, ``head-1``) depend on the database, and Alembic checks them.
+    """
+    if "+" in revision or "-" in revision:
+        return
+    try:
+        ScriptDirectory.from_config(alembic_config()).get_revisions(revision)
+    except CommandError:
+        raise UnknownRevisionError(revision) from None
+
+
 def upgrade(database_url: str, revision: str = "head") -> None:
     """Apply migrations up to ``revision`` (default: all of them), holding :func:`migration_lock`."""
+    check_revision(revision)
     with migration_lock(database_url):
         command.upgrade(alembic_config(database_url), revision)
 
 
 def downgrade(database_url: str, revision: str) -> None:
     """Revert migrations down to ``revision`` (``base`` removes every lubmon table), holding the lock."""
+    check_revision(revision)
     with migration_lock(database_url):
         command.downgrade(alembic_config(database_url), revision)
 

@@ -146,3 +146,122 @@ def test_every_command_documents_its_exit_status_and_exits_2_on_bad_usage(
     with pytest.raises(SystemExit) as exit_info:
         main([command, "--no-such-option"])
     assert exit_info.value.code == 2  # argparse's usage error, as for any other bad input
+
+
+@pytest.mark.parametrize("action", ["upgrade", "downgrade"])
+def test_db_names_an_unknown_revision(
+    action: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    head = migrate.head_revisions()[0]
+    assert main(["db", action, "9999"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("lubmon db: unknown revision '9999'; the revisions are 0001, ")
+    assert f"{head} (head)" in err
+    assert "'lubmon db current'" in err
+    assert err.count("\n") == 1
+    assert not (tmp_path / "data").exists()  # refused before the database file or its lock is made
+
+
+def test_db_explains_a_relative_step_beyond_the_history(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["db", "upgrade", "+99"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("lubmon db: Relative revision +99 didn't produce 99 migrations")
+    assert err.count("\n") == 1
+
+
+@pytest.mark.timeout(30)  # if validation failed, serve would start serving and block here
+@pytest.mark.parametrize(
+    ("argv", "name"),
+    [
+        (["serve"], "LUBMON_DATABASE_URL"),
+        (["keys", "list"], "LUBMON_DATABASE_URL"),
+        (["db", "current"], "LUBMON_DATABASE_URL"),
+        (["db", "--database-url", "foo://bar", "current"], "--database-url"),
+        (["keys", "--database-url", "foo://bar", "list"], "--database-url"),
+    ],
+)
+def test_an_unsupported_database_url_is_a_setting_error(
+    argv: list[str], name: str, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("LUBMON_DATABASE_URL", "foo://bar")
+    assert main(argv) == 2
+    assert capsys.readouterr().err == (
+        "lubmon: invalid configuration:\n"
+        f"  {name}: unsupported database 'foo'; lubmon supports sqlite:///PATH and "
+        "postgresql+psycopg://USER@HOST:PORT/DB\n"
+    )
+
+
+@pytest.mark.timeout(30)
+def test_a_setting_error_names_the_option_that_gave_the_value(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    assert main(["serve", "--port", "99999"]) == 2
+    assert "  --port: Input should be less than or equal to 65535\n" in capsys.readouterr().err
+    monkeypatch.setenv("LUBMON_PORT", "99999")
+    assert main(["serve"]) == 2
+    assert "  LUBMON_PORT: Input should be less than or equal to 65535\n" in capsys.readouterr().err
+
+
+def test_keys_list_keeps_its_columns_and_revoke_says_when_it_did_nothing(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["db", "upgrade"]) == 0
+    assert main(["keys", "create", "--name", "revoked one", "--scope", "read"]) == 0
+    revoked = capsys.readouterr().out.splitlines()[-1].split("_")[1]
+    assert main(["keys", "create", "--name", "active one", "--scope", "ingest"]) == 0
+    assert main(["keys", "revoke", revoked]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == f"revoked key {revoked}"
+    assert main(["keys", "revoke", revoked]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"key {revoked} was already revoked (at ")
+    assert out.endswith("); nothing changed\n")
+    assert main(["keys", "list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 3
+    # every column starts where its header does, whether the key is revoked or not
+    for column in ("scopes", "created", "revoked", "name"):
+        start = lines[0].index(column)
+        for line in lines[1:]:
+            assert line[start - 2 : start] == "  ", (column, line)
+            assert line[start] != " ", (column, line)
+    assert {line[lines[0].index("name") :] for line in lines[1:]} == {"revoked one", "active one"}
+
+
+def test_keys_help_says_when_a_revocation_takes_effect(capsys: pytest.CaptureFixture[str]) -> None:
+    from service.settings import Settings
+
+    with pytest.raises(SystemExit):
+        main(["keys", "--help"])
+    out = capsys.readouterr().out
+    assert "at once" not in out
+    assert "within LUBMON_AUTH_CACHE_S (default 1 s)" in out
+    assert Settings.model_fields["auth_cache_s"].default == 1.0  # the default the help states
+
+
+@pytest.mark.parametrize("value", ["-2e-1", "-1E+3", "-.5e2", "-0.2", "-5"])
+def test_negative_numbers_in_any_float_form_are_values(value: str) -> None:
+    from service.cli import build_parser
+
+    parser = build_parser()
+    args = parser.parse_args(["ehl", "--speed", "2", "--slide-roll-ratio", value])
+    assert args.slide_roll_ratio == float(value)
+    args = parser.parse_args(["dynamics", "--mass", "1", "--load", value, "--radius", "1", "--modulus", "1"])
+    assert args.load == float(value)
+
+
+def test_every_lubmon_parser_reads_negative_numbers_alike() -> None:
+    from service.cli import build_parser
+    from service.cli._options import LubmonArgumentParser
+
+    def parsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
+        found = [parser]
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for child in action.choices.values():
+                    found += parsers(child)
+        return found
+
+    every = parsers(build_parser())
+    assert len(every) > len(_commands())  # the commands and their actions (db upgrade, keys list, ...)
+    assert all(isinstance(parser, LubmonArgumentParser) for parser in every)

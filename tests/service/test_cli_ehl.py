@@ -89,3 +89,16 @@ def test_non_convergence_exits_with_1(
     monkeypatch.setattr(lubrication, "solve_line_contact", one_iteration)
     assert main(["ehl", "--speed", "2", "--json"]) == 1
     assert "did not converge" in capsys.readouterr().err
+
+
+def test_text_output_says_why_a_value_is_missing(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["ehl", "--speed", "2"]) == 0
+    lines = dict(line.split(None, 1) for line in capsys.readouterr().out.splitlines())
+    assert "None" not in lines.values()
+    assert lines["min_film_ratio"] == "n/a (smooth surfaces: no --sq given)"
+    assert lines["sq_m"] == "n/a (smooth surfaces: no --sq given)"
+
+
+def test_a_negative_number_in_exponent_form_is_a_value(capsys: pytest.CaptureFixture[str]) -> None:
+    result = run_json(["--speed", "2", "--slide-roll-ratio", "-2e-1"], capsys)
+    assert result["slide_roll_ratio"] == -0.2

@@ -87,6 +87,9 @@ def test_relative_sqlite_path_becomes_absolute(tmp_path: Path, monkeypatch: pyte
     ("url", "message"),
     [
         ("mysql://root@localhost/x", "unsupported database 'mysql'"),
+        # a dialect SQLAlchemy does not know: refused by name, not by failing to load its plugin
+        ("foo://bar", "unsupported database 'foo'; lubmon supports sqlite:///PATH and postgresql"),
+        ("sqlite+foo:///x.db", "through the sqlite3 module, not 'foo'"),
         ("postgresql+psycopg2://u@h/x", "not the 'psycopg2' driver"),
         ("sqlite://", "needs a file path"),
         ("sqlite:///:memory:", "needs a file path"),

@@ -65,3 +65,63 @@ def test_unlabelled_data_and_missing_calibration(
     assert "lacks the 'stage' column" in capsys.readouterr().err
     assert main(["evaluate", "--calibration", str(tmp_path / "none.json"), "--data", str(physics_csv)]) == 2
     assert "none.json" in capsys.readouterr().err
+
+
+def test_header_only_data_is_refused_alike(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # calibrate, evaluate and report read samples through one reader, and refuse a file without any
+    data = tmp_path / "e.csv"
+    data.write_text("stage,oft_m,wsr_m,crf_hz,crfa\n")
+    out = tmp_path / "r"
+    for argv in (
+        ["calibrate", "--data", str(data), "--out", str(out / "c.json")],
+        ["evaluate", "--calibration", "default", "--data", str(data)],
+        ["report", "--calibration", "default", "--data", str(data), "--out", str(out)],
+    ):
+        assert main(argv) == 2, argv
+        captured = capsys.readouterr()
+        assert captured.err == f"lubmon {argv[0]}: --data {data}: no samples, only a header row\n"
+        assert captured.out == ""
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"\x89PNG\r\n\x1a\n\x00\x00", "not a UTF-8 CSV file"),
+        (None, "no such file"),
+        (b"", "the file is empty"),
+    ],
+)
+def test_unreadable_data_is_explained(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: bytes | None, message: str
+) -> None:
+    data = tmp_path / "sim.png"
+    if content is not None:
+        data.write_bytes(content)
+    assert main(["evaluate", "--calibration", "default", "--data", str(data)]) == 2
+    assert capsys.readouterr().err == f"lubmon evaluate: --data {data}: {message}\n"
+
+
+def test_outputs_are_checked_before_scoring(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, physics_csv: Path
+) -> None:
+    import service.cli.evaluate
+
+    def must_not_run(*args: object, **kwargs: object) -> None:
+        raise AssertionError("scored although an output cannot be written")
+
+    monkeypatch.setattr(service.cli.evaluate, "evaluate_columns", must_not_run)
+    a_file = tmp_path / "sim.csv"
+    a_file.write_text("x\n")
+    data = ["--calibration", "default", "--data", str(physics_csv)]
+    for argv, message in (
+        (["evaluate", *data, "--plots", str(a_file)], f"--plots {a_file}: exists and is not a directory"),
+        (["evaluate", *data, "--predictions", str(tmp_path)], f"--predictions {tmp_path}: is a directory"),
+        (["evaluate", *data, "--predictions", str(a_file / "p.csv")], f"{a_file} is not a directory"),
+        (["report", *data, "--out", str(a_file)], f"--out {a_file}: exists and is not a directory"),
+    ):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert message in err
+        assert err.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sim.csv"]

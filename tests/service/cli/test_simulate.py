@@ -114,7 +114,10 @@ def test_rig_scenario(tmp_path: Path) -> None:
         (["--scenario", "paper-rig", "--speed-steps", "5"], "speed_steps does not apply"),
         (["--scenario", "paper-simulation", "--roughness-steps", "1"], "roughness_steps must be an integer"),
         (["--scenario", "paper-simulation", "--seed", "-2"], "seed must be a non-negative integer"),
-        (["--scenario", "paper-simulation", "--start", "yesterday"], "Invalid isoformat"),
+        (
+            ["--scenario", "paper-simulation", "--start", "yesterday"],
+            "--start: 'yesterday' is not an ISO 8601 / RFC 3339 time such as 2025-06-01T00:00:00Z",
+        ),
     ],
 )
 def test_bad_options_exit_2_with_a_message(
@@ -124,3 +127,47 @@ def test_bad_options_exit_2_with_a_message(
     assert main(["simulate", *argv, "--out", str(out)]) == 2
     assert message in capsys.readouterr().err
     assert not out.exists()
+
+
+def _unusable_outputs(tmp_path: Path) -> list[tuple[list[str], str]]:
+    a_file = tmp_path / "sim.csv"
+    a_file.write_text("not a directory\n")
+    return [
+        (["--out", str(a_file / "s.csv")], f"--out {a_file / 's.csv'}: {a_file} is not a directory"),
+        (["--out", str(tmp_path)], f"--out {tmp_path}: is a directory, not a file"),
+        (
+            ["--out", str(tmp_path / "s.csv"), "--plot", str(tmp_path / "s2.xyz")],
+            "unsupported file type '.xyz'",
+        ),
+        (
+            ["--out", str(tmp_path / "s.csv"), "--windows", str(a_file)],
+            f"--windows {a_file}: exists and is not a directory",
+        ),
+    ]
+
+
+def test_outputs_are_checked_before_simulating(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import models.degradation
+
+    def must_not_run(*args: object, **kwargs: object) -> None:
+        raise AssertionError("simulated although an output cannot be written")
+
+    monkeypatch.setattr(models.degradation, "simulate", must_not_run)
+    for outputs, message in _unusable_outputs(tmp_path):
+        before = sorted(tmp_path.rglob("*"))
+        assert main(["simulate", "--scenario", "paper-simulation", *outputs]) == 2, outputs
+        err = capsys.readouterr().err
+        assert message in err
+        assert err.count("\n") == 1  # the message alone: no progress bar, no traceback
+        assert sorted(tmp_path.rglob("*")) == before  # a failing run writes nothing
+
+
+def test_an_invalid_option_prints_no_progress_bar(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    for command in ("simulate", "calibrate"):
+        argv = [command, "--scenario", "paper-simulation", "--load", "-5", "--out", str(tmp_path / "x")]
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err == f"lubmon {command}: load_n must be a positive finite number, got -5.0\n"
+    assert not (tmp_path / "x").exists()
