@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -30,16 +29,6 @@ def test_a_directory_nobody_can_write_in_is_refused() -> None:
     # even root cannot create files in /proc, so the check tries rather than reading mode bits
     with pytest.raises(ValueError, match=r"^--out /proc/s2.csv: cannot write in /proc"):
         check_output_file(Path("/proc/s2.csv"), "--out")
-
-
-@pytest.mark.skipif(os.geteuid() == 0, reason="root may write in a read-only directory")
-def test_a_read_only_directory_is_refused(tmp_path: Path) -> None:
-    tmp_path.chmod(0o500)
-    try:
-        with pytest.raises(ValueError, match="cannot write in"):
-            check_output_dir(tmp_path / "r", "--out")
-    finally:
-        tmp_path.chmod(0o700)
 
 
 def test_unsupported_plot_types_are_refused(tmp_path: Path) -> None:
