@@ -154,15 +154,19 @@ def create_app(settings: Settings, *, metrics: Metrics | None = None, vibration_
     app.add_middleware(UnhandledErrorMiddleware)
     app.add_middleware(RequestMetricsMiddleware, metrics=app_metrics)
     app.add_middleware(RequestLogMiddleware)
-    app.include_router(health.router)
-    app.include_router(problems.router)
-    app.include_router(assets.router)
-    app.include_router(readings.router)
-    app.include_router(history.router)
-    app.include_router(calibrations.router)
-    app.include_router(metrics_api.router)
-    app.include_router(ui.router)
-    install_problem_openapi(app)
+    routers = [
+        health.router,
+        problems.router,
+        assets.router,
+        readings.router,
+        history.router,
+        calibrations.router,
+        metrics_api.router,
+        ui.router,
+    ]
+    for router in routers:
+        app.include_router(router)
+    install_problem_openapi(app, routers)
     return app
 
 

@@ -8,10 +8,12 @@ so a client generator or a schema-based fuzzer sees the error bodies it will get
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
-from fastapi import FastAPI
+from fastapi import APIRouter, FastAPI
 from fastapi.openapi.utils import get_openapi
+from fastapi.routing import APIRoute
 from pydantic import BaseModel
 from pydantic.json_schema import models_json_schema
 
@@ -96,8 +98,43 @@ def rewrite_problem_responses(schema: dict[str, Any]) -> dict[str, Any]:
     return schema
 
 
-def install_problem_openapi(app: FastAPI) -> None:
-    """Make ``app.openapi()`` return the rewritten document (built once, then cached)."""
+BEARER_SCHEME = "apiKey"
+
+
+def add_security(schema: dict[str, Any], routers: Sequence[APIRouter]) -> dict[str, Any]:
+    """Document the API keys: a bearer scheme, and on each operation that checks a key (a
+    ``service.security.require_scope`` dependency) the scope it needs, as a security requirement and
+    in its description. Operations without such a dependency (health, problems, docs) stay open."""
+    schema.setdefault("components", {}).setdefault("securitySchemes", {})[BEARER_SCHEME] = {
+        "type": "http",
+        "scheme": "bearer",
+        "description": (
+            "An API key from 'lubmon keys create', sent as 'Authorization: Bearer <key>'. Each operation "
+            "needs one scope (ingest, read, metrics or admin; admin allows everything). While no key "
+            "exists, lubmon serves loopback only and asks for none."
+        ),
+    }
+    for router in routers:
+        for route in router.routes:
+            if not isinstance(route, APIRoute):
+                continue
+            found = (getattr(d.call, "lubmon_scope", None) for d in route.dependant.dependencies)
+            scopes = sorted({scope for scope in found if isinstance(scope, str)})
+            if not scopes:
+                continue
+            for method in route.methods or ():
+                operation = schema["paths"].get(route.path, {}).get(method.lower())
+                if operation is None:
+                    continue
+                operation["security"] = [{BEARER_SCHEME: scopes}]
+                needs = f"Needs an API key with the {' or '.join(repr(s) for s in scopes)} scope (or admin)."
+                operation["description"] = f"{operation.get('description', '')}\n\n{needs}".strip()
+    return schema
+
+
+def install_problem_openapi(app: FastAPI, routers: Sequence[APIRouter] = ()) -> None:
+    """Make ``app.openapi()`` return the rewritten document (built once, then cached); ``routers`` are
+    the included routers whose operations check API keys (:func:`add_security`)."""
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
@@ -107,7 +144,7 @@ def install_problem_openapi(app: FastAPI) -> None:
                 description=app.description,
                 routes=app.routes,
             )
-            app.openapi_schema = rewrite_problem_responses(add_request_models(schema))
+            app.openapi_schema = add_security(rewrite_problem_responses(add_request_models(schema)), routers)
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]

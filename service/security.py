@@ -232,4 +232,5 @@ def require_scope(scope: str) -> Callable[[Request], Coroutine[Any, Any, Princip
         return principal
 
     dependency.__name__ = f"require_{scope}"
+    dependency.lubmon_scope = scope  # type: ignore[attr-defined]  # read by service.openapi.add_security
     return dependency

@@ -179,3 +179,35 @@ def test_keys_cli_creates_lists_and_revokes(migrated_sqlite_url: str, tmp_path: 
     assert line.split()[3] != "-"  # the revoked column holds the time of revocation
     assert lubmon("revoke", "000000000000").returncode == 1
     assert lubmon("create", "--name", "x", "--scope", "root").returncode == 2  # argparse refuses the scope
+
+
+def test_the_openapi_document_names_the_scope_each_operation_needs(client: TestClient) -> None:
+    """The document's security requirements equal the matrix above (which the requests prove), so a
+    client generator or /docs' "Authorize" sees the keys; public operations need none."""
+    doc = client.get("/openapi.json").json()
+    assert doc["components"]["securitySchemes"]["apiKey"] == {
+        "type": "http",
+        "scheme": "bearer",
+        "description": doc["components"]["securitySchemes"]["apiKey"]["description"],
+    }
+    templates = {
+        "/v1/assets/p": "/v1/assets/{asset_id}",
+        "/v1/calibrations/mine": "/v1/calibrations/{name}",
+        "/v1/calibrations/default": "/v1/calibrations/{name}",
+    }
+    documented = {
+        (method.upper(), path): operation.get("security")
+        for path, operations in doc["paths"].items()
+        for method, operation in operations.items()
+    }
+    expected = {}
+    for method, path, scope in ENDPOINTS:
+        template = templates.get(path) or path.replace("/v1/assets/p/", "/v1/assets/{asset_id}/")
+        expected[(method, template)] = [{"apiKey": [scope]}]
+        assert (
+            f"Needs an API key with the '{scope}' scope"
+            in doc["paths"][template][method.lower()]["description"]
+        )
+    assert {k: v for k, v in documented.items() if v is not None} == expected
+    for path in ("/healthz", "/readyz", "/problems"):
+        assert documented[("GET", path)] is None

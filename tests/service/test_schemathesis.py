@@ -169,6 +169,9 @@ def test_api_conforms_to_its_schema(
     case: Any, fuzzed: tuple[FastAPI, dict[str, str]], fuzz_report: Any
 ) -> None:
     app, headers = fuzzed
+    # The document declares the bearer scheme, so schemathesis makes up Authorization headers of its
+    # own; the cases are about everything but the key (tests/service/test_auth.py covers that).
+    case.headers = {**(case.headers or {}), **headers}
     try:
         response = case.call_and_validate(app=app, headers=headers, checks=CHECKS)
     except BaseException:
