@@ -15,6 +15,10 @@
   // Lines and dots; badges use the CSS classes of the same names (amber badges take dark text).
   const STAGE_COLOUR = { good_lubrication: "#1e7b34", normal_wear: "#c77700", severe_wear: "#c62828", none: "#6b7280" };
   const SEVERITY = { severe_wear: 3, normal_wear: 2, good_lubrication: 1 };
+  // The list's order, most in need of action first: the staged assets by severity, then the ones whose
+  // sensors need attention (stale, out of calibration), then warming up; assets without data come last.
+  const STATUS_RANK = { stale: -1, out_of_calibration: -1, warming_up: -2 };
+  const NO_DATA_RANK = -3;
   const STATUS_TEXT = {
     ok: "assessed",
     warming_up: "warming up: too little history since the last reset to name a stage",
@@ -40,8 +44,14 @@
   };
   const FLAG_TEXT = {
     missing: "no value", stale: "too old", outside_range: "outside the calibrated range",
-    far_outside_range: "far outside the calibrated range",
+    far_outside_range: "far outside the calibrated range", not_assessed: "not assessed",
   };
+  // Why a window was not assessed, per indicator flag (the film and roughness readings it needs).
+  const NOT_ASSESSED_TEXT = { missing: "no reading", stale: "the latest reading is older than the asset's limit" };
+  const ACTION_TEXT = { relubrication: "Relubrication", oil_change: "Oil change", part_replaced: "Part replacement", other: "Maintenance" };
+  const EMPTY_TEXT = "Choose an asset to see its stage history and why.";
+  // Below this width the detail comes after the list (style.css): choosing an asset scrolls to it.
+  const NARROW = window.matchMedia("(max-width: 1100px)");
   const MAX_ITEMS = 10000;
   const REFRESH_MS = 60000;
 
@@ -49,6 +59,13 @@
   const $ = (id) => document.getElementById(id);
 
   class NeedKey extends Error {}
+  /** fetch itself failed: no answer from lubmon at all (server down, network cut, DNS...). */
+  class Unreachable extends Error {
+    constructor(path, cause) {
+      super(cause && cause.message || "no answer");
+      this.path = path;
+    }
+  }
   class ApiError extends Error {
     constructor(status, problem) {
       super(problem && (problem.detail || problem.title) || `HTTP ${status}`);
@@ -67,7 +84,12 @@
     const headers = { Accept: "application/json" };
     const key = storedKey();
     if (key) headers.Authorization = `Bearer ${key}`;
-    const response = await fetch(API + path, { headers, cache: "no-store", credentials: "omit" });
+    let response;
+    try {
+      response = await fetch(API + path, { headers, cache: "no-store", credentials: "omit" });
+    } catch (error) {
+      throw new Unreachable(API + path, error);
+    }
     if (response.status === 401) throw new NeedKey(key ? "rejected" : "missing");
     let body = null;
     try { body = await response.json(); } catch (e) { body = null; }
@@ -198,11 +220,41 @@
     return `${(p * 100).toFixed(1)}%`;
   }
 
-  function showBanner(text) {
+  /** The error banner: what happened in plain words, and the technical detail (if any) in smaller text. */
+  function showBanner(text, detail) {
     const banner = $("banner");
     banner.hidden = !text;
-    banner.textContent = text || "";
+    banner.replaceChildren();
+    if (!text) return;
+    banner.append(node("span", { class: "banner-text", text }));
+    if (detail) banner.append(node("small", { class: "banner-detail", text: detail }));
   }
+
+  /** Compare ids with their digit runs as numbers: bulk-2 before bulk-10. */
+  function naturalCompare(a, b) {
+    const pa = a.match(/\d+|\D+/g) || [], pb = b.match(/\d+|\D+/g) || [];
+    for (let i = 0; i < Math.min(pa.length, pb.length); i++) {
+      const x = pa[i], y = pb[i];
+      if (x === y) continue;
+      if (/^\d/.test(x) && /^\d/.test(y)) {
+        const nx = x.replace(/^0+/, ""), ny = y.replace(/^0+/, "");
+        if (nx.length !== ny.length) return nx.length - ny.length;
+        if (nx !== ny) return nx < ny ? -1 : 1;
+        continue; // equal numbers written with different zeros: decided below
+      }
+      return x < y ? -1 : 1;
+    }
+    return pa.length - pb.length || (a < b ? -1 : a > b ? 1 : 0);
+  }
+
+  function rankOf(assessment) {
+    if (!assessment) return NO_DATA_RANK;
+    const key = stageKey(assessment);
+    if (key !== "none") return SEVERITY[key];
+    return STATUS_RANK[assessment.status] !== undefined ? STATUS_RANK[assessment.status] : -1;
+  }
+
+  const notAssessed = (assessment) => Boolean(assessment && assessment.flags.includes("not_assessed"));
 
   // --- the key prompt -------------------------------------------------------------------------------
 
@@ -246,9 +298,8 @@
     const rows = $("asset-rows");
     rows.replaceChildren();
     const sorted = [...state.assets].sort((a, b) => {
-      const sa = SEVERITY[stageKey(state.latest.get(a.asset_id))] || 0;
-      const sb = SEVERITY[stageKey(state.latest.get(b.asset_id))] || 0;
-      return sb - sa || a.asset_id.localeCompare(b.asset_id);
+      const ra = rankOf(state.latest.get(a.asset_id)), rb = rankOf(state.latest.get(b.asset_id));
+      return rb - ra || naturalCompare(a.asset_id, b.asset_id);
     });
     for (const asset of sorted) {
       const latest = state.latest.get(asset.asset_id) || null;
@@ -381,12 +432,23 @@
     }
   }
 
-  function renderWhy(latest) {
+  function renderWhy(latest, asset) {
     const weights = $("weights"), memberships = $("memberships"), note = $("why-note");
     weights.replaceChildren();
     memberships.replaceChildren();
     if (!latest) {
       note.textContent = "No assessment yet.";
+      return;
+    }
+    if (notAssessed(latest)) {
+      // The weights of a window that was not assessed are placeholders: say what was missing instead.
+      const reasons = latest.flags.map((flag) => flag.split(":")).filter(([kind, key]) => NOT_ASSESSED_TEXT[kind] && INDICATOR[key])
+        .map(([kind, key]) => `${INDICATOR[key].name.toLowerCase()} (${INDICATOR[key].short}): ${NOT_ASSESSED_TEXT[kind]}`);
+      note.textContent = `Latest assessment #${latest.sequence}, ${when(latest.measured_at)}: this window was not assessed, ` +
+        "so no stage was given and no indicator weights apply. " +
+        (reasons.length ? `Why: ${reasons.join("; ")}. ` : "") +
+        "A stage needs a film thickness and a roughness reading no older than the asset's limits " +
+        `(film ${duration(asset.film_max_age_s)}, roughness ${duration(asset.roughness_max_age_s)}).`;
       return;
     }
     const paper = latest.method === "paper";
@@ -449,6 +511,7 @@
       return;
     }
     const paper = latest.method === "paper";
+    const skipped = notAssessed(latest);
     const head = node("tr", {}, [
       node("th", { scope: "col", text: "Indicator" }), node("th", { scope: "col", text: "Value" }),
       node("th", { scope: "col", text: "Weight" }),
@@ -459,19 +522,19 @@
       return node("tr", { "data-indicator": ind.key }, [
         node("th", { scope: "row", text: `${ind.name} (${ind.short})` }),
         node("td", { text: indicatorText(ind, latest.indicators[ind.field]) }),
-        node("td", { text: percent(latest.weights[ind.key]) }),
-        ...STAGES.map((s) => node("td", { text: m ? C.formatNumber(m[s]) : "missing" })),
+        node("td", { text: skipped ? "not used" : percent(latest.weights[ind.key]) }),
+        ...STAGES.map((s) => node("td", { text: skipped ? "not used" : m ? C.formatNumber(m[s]) : "missing" })),
       ]);
     });
     const probs = node("tr", { class: "total" }, [
       node("th", { scope: "row", text: "Stage probability" }), node("td", { text: "" }), node("td", { text: "" }),
-      ...STAGES.map((s) => node("td", { text: percent(latest.probabilities[s]), "data-stage": s })),
+      ...STAGES.map((s) => node("td", { text: skipped ? "not assessed" : percent(latest.probabilities[s]), "data-stage": s })),
     ]);
     const table = node("table", { class: "data-table", id: "latest-assessment" }, [
       node("caption", { text: `Assessment #${latest.sequence} at ${when(latest.measured_at)}: ${stageKey(latest) === "none" ? `no stage (${latest.status.replace(/_/g, " ")})` : STAGE_TEXT[latest.stage]}` }),
       node("thead", {}, [head]), node("tbody", {}, [...rows, probs]),
     ]);
-    box.append(table);
+    box.append(node("div", { class: "table-scroll" }, [table]));
     if (latest.flags.length) {
       box.append(node("p", { class: "muted", text: `Notes: ${latest.flags.map(flagText).join("; ")}.` }));
     }
@@ -492,13 +555,13 @@
         node("td", { text: e.kind }), node("td", { text: what }), node("td", { text: e.details.note || "" }),
       ]);
     });
-    box.append(node("table", { class: "data-table" }, [
+    box.append(node("div", { class: "table-scroll" }, [node("table", { class: "data-table" }, [
       node("thead", {}, [node("tr", {}, ["Time", "Kind", "What", "Note"].map((t) => node("th", { scope: "col", text: t })))]),
-      node("tbody", {}, rows)]));
+      node("tbody", {}, rows)])]));
     if (truncated) box.append(node("p", { class: "muted", text: "Only the events of the loaded part of the history are listed." }));
   }
 
-  function renderSummary(asset, latest) {
+  function renderSummary(asset, latest, laterMaintenance) {
     $("asset-title").textContent = asset.name;
     const box = $("asset-summary");
     box.replaceChildren();
@@ -506,7 +569,13 @@
     const lead = node("p", { class: "lead" }, [badge(latest)]);
     if (latest && key !== "none") lead.append(node("span", { class: "prob big", text: ` probability ${percent(latest.probabilities[key])}` }));
     box.append(lead);
-    if (latest && key !== "none") {
+    if (laterMaintenance) {
+      // The stage predates the maintenance: advice to act on it again would be wrong.
+      const action = ACTION_TEXT[laterMaintenance.details.action] || "Maintenance";
+      box.append(node("p", { class: "hint after-event", "data-event-id": laterMaintenance.event_id,
+        text: `${action} recorded at ${when(laterMaintenance.occurred_at)}, after this assessment: awaiting new data. ` +
+          "The stage shown is from before the maintenance." }));
+    } else if (latest && key !== "none") {
       box.append(node("p", { class: "hint", text: STAGE_HINT[key] }));
       const next = STAGES[STAGES.indexOf(key) + 1];
       if (next && latest.probabilities[key] < 0.75 && latest.probabilities[next] > 0.2) {
@@ -535,10 +604,12 @@
       api(`/assets/${enc(assetId)}/spectrum`, { allowMissing: true }),
     ]);
     if (!asset) {
-      showBanner(`There is no asset ${assetId}.`);
-      $("detail-empty").hidden = false;
-      detail.hidden = true;
-      return;
+      if (state.loading !== token) return false;
+      showEmpty(`Asset "${assetId}" was not found. The link may be mistyped, or the asset was removed; ` +
+        "choose an asset from the list.", assetId);
+      delete detail.dataset.loading;
+      delete detail.dataset.asset;
+      return false;
     }
     const latest = stage ? stage.assessment : null;
     state.latest.set(assetId, latest);
@@ -546,17 +617,18 @@
     let since = null;
     if (period !== "all" && latest) since = new Date(Date.parse(latest.measured_at) - Number(period) * 1000).toISOString();
     const { items, truncated } = await historyOf(assetId, since);
-    if (state.loading !== token) return; // another asset was chosen meanwhile
     const assessments = items.filter((i) => i.type === "assessment");
     const events = items.filter((i) => i.type === "event");
+    const laterMaintenance = await maintenanceAfter(assetId, latest, truncated ? null : events);
+    if (state.loading !== token) return false; // another asset was chosen meanwhile
     const note = $("history-note");
     note.hidden = !truncated;
     note.textContent = truncated ? `Showing the first ${items.length} items of this period; choose a shorter period to see the latest.` : "";
     const domain = timeDomain(assessments, events);
-    renderSummary(asset, latest);
+    renderSummary(asset, latest, laterMaintenance);
     renderTimeline(assessments, events, domain);
     renderTrends(assessments, events, domain);
-    renderWhy(latest);
+    renderWhy(latest, asset);
     renderSpectrum(spectrum);
     renderLatestTable(latest);
     renderEvents(events, truncated);
@@ -566,6 +638,41 @@
     detail.dataset.assessments = String(assessments.length);
     detail.dataset.events = String(events.length);
     delete detail.dataset.loading;
+    return true;
+  }
+
+  /**
+   * The latest maintenance event after the latest assessment, or null. The history from the period's
+   * start holds it unless it was cut short (events: null); then the items from the assessment on are read.
+   */
+  async function maintenanceAfter(assetId, latest, events) {
+    if (!latest) return null;
+    if (!events) {
+      const page = await api(`/assets/${enc(assetId)}/history?since=${enc(latest.measured_at)}&limit=100`);
+      events = page.items.filter((i) => i.type === "event");
+    }
+    const assessed = Date.parse(latest.measured_at);
+    const later = events.filter((e) => e.kind === "maintenance" && Date.parse(e.occurred_at) > assessed);
+    return later.length ? later[later.length - 1] : null;
+  }
+
+  /** The detail area without an asset: the invitation to choose one, or why the chosen one is not shown. */
+  function showEmpty(message, missing) {
+    const empty = $("detail-empty");
+    empty.textContent = message || EMPTY_TEXT;
+    empty.classList.toggle("not-found", Boolean(missing));
+    if (missing) empty.dataset.missing = missing;
+    else delete empty.dataset.missing;
+    empty.hidden = false;
+    $("detail-body").hidden = true;
+  }
+
+  /** On the one-column layout the detail is below the list: bring it into view and move focus to it. */
+  function revealDetail() {
+    if (!NARROW.matches) return;
+    const target = $("detail-body").hidden ? $("detail-empty") : $("asset-title");
+    $("detail").scrollIntoView({ block: "start" });
+    target.focus({ preventScroll: true });
   }
 
   // --- page flow ------------------------------------------------------------------------------------
@@ -580,14 +687,16 @@
     state.selected = selectedFromHash();
     renderAssets();
     if (!state.selected) {
-      $("detail-empty").hidden = false;
-      $("detail-body").hidden = true;
+      showEmpty();
       return;
     }
     document.body.dataset.state = "loading";
     try {
-      await loadAsset(state.selected);
+      const chosen = state.selected;
+      await loadAsset(chosen);
       renderAssets();
+      if (state.selected === chosen) revealDetail();
+      showBanner(null);
       document.body.dataset.state = "ready";
     } catch (error) {
       failed(error);
@@ -595,15 +704,23 @@
   }
 
   function failed(error) {
+    const retry = "The page retries every minute; Refresh tries now.";
     if (error instanceof NeedKey) {
       askForKey(error.message);
+    } else if (error instanceof Unreachable) {
+      document.body.dataset.state = "error";
+      showBanner("lubmon is not reachable (no answer from the server: the network or lubmon itself may be down; " +
+        `if this lasts, tell whoever runs lubmon). ${retry}`, `Technical detail: ${error.message} (${error.path})`);
     } else {
       document.body.dataset.state = "error";
-      showBanner(`Could not load the data: ${error.message}. The page retries every minute; Refresh tries now.`);
+      const detail = error instanceof ApiError && error.problem ? `HTTP ${error.status}: ${error.message}` : error.message;
+      showBanner(`Could not load the data from lubmon. ${retry}`, `Technical detail: ${detail}`);
     }
   }
 
   let refreshing = null;
+  // A link that names an asset, opened on a narrow screen, scrolls to it once; later refreshes do not.
+  let revealOnLoad = Boolean(selectedFromHash());
   async function refresh() {
     if (refreshing) return refreshing;
     refreshing = (async () => {
@@ -624,10 +741,11 @@
         if (state.selected) {
           await loadAsset(state.selected);
           renderAssets();
+          if (revealOnLoad) revealDetail();
         } else {
-          $("detail-empty").hidden = false;
-          $("detail-body").hidden = true;
+          showEmpty();
         }
+        revealOnLoad = false;
         showBanner(null);
         $("updated").textContent = `Updated ${new Date().toLocaleTimeString()}`;
         document.body.dataset.state = "ready";

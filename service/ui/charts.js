@@ -89,11 +89,19 @@
 
   function pad2(n) { return String(n).padStart(2, "0"); }
 
+  /** A tick's label, distinct from its neighbours': seconds when the step is under a minute, the day
+   * when two month ticks fall in one month. */
   function timeLabel(t, step, previous) {
     const d = new Date(t);
     const date = `${d.getDate()} ${MONTHS[d.getMonth()]}`;
-    if (step >= DAY) return step >= 30 * DAY ? `${MONTHS[d.getMonth()]} ${d.getFullYear()}` : date;
-    const clock = `${pad2(d.getHours())}:${pad2(d.getMinutes())}`;
+    if (step >= 30 * DAY) {
+      const p = previous === null ? null : new Date(previous);
+      const sameMonth = p && p.getMonth() === d.getMonth() && p.getFullYear() === d.getFullYear();
+      return sameMonth ? `${date} ${d.getFullYear()}` : `${MONTHS[d.getMonth()]} ${d.getFullYear()}`;
+    }
+    if (step >= DAY) return date;
+    const seconds = step < MINUTE ? `:${pad2(d.getSeconds())}` : "";
+    const clock = `${pad2(d.getHours())}:${pad2(d.getMinutes())}${seconds}`;
     const newDay = previous === null || new Date(previous).toDateString() !== d.toDateString();
     return newDay ? [clock, date] : [clock];
   }
@@ -189,8 +197,13 @@
     for (const tick of xTicks) {
       const px = x(tick.value);
       axes.appendChild(el("line", { x1: px, x2: px, y1: m.top, y2: height - m.bottom, class: "grid grid-x" }));
-      axes.appendChild(el("text", { x: px, y: height - m.bottom + 15, class: "tick", "text-anchor": "middle" },
-        tick.lines.map((line, i) => el("tspan", { x: px, dy: i ? 13 : 0 }, [line]))));
+      // A label centred on a tick near the right edge would be cut off: end it at the edge instead
+      // (about 6.5 px per character of the 11.5 px tick font).
+      const half = Math.max(...tick.lines.map((line) => line.length)) * 3.25;
+      const tx = px + half > width ? width - 1 : px;
+      axes.appendChild(el("text", { x: tx, y: height - m.bottom + 15, class: "tick tick-x",
+        "text-anchor": tx === px ? "middle" : "end" },
+      tick.lines.map((line, i) => el("tspan", { x: tx, dy: i ? 13 : 0 }, [line]))));
     }
     axes.appendChild(el("rect", { x: m.left, y: m.top, width: width - m.left - m.right,
       height: height - m.top - m.bottom, class: "plot-area" }));

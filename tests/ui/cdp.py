@@ -153,6 +153,16 @@ class Page:
             what="the page reloaded",
         )
 
+    def set_viewport(self, width: int, height: int) -> None:
+        """Resize the page's viewport (CSS pixels), as a window of that size would be."""
+        self.call(
+            "Emulation.setDeviceMetricsOverride",
+            width=width,
+            height=height,
+            deviceScaleFactor=1,
+            mobile=False,
+        )
+
     def click(self, selector: str) -> None:
         """A real mouse click in the middle of the element (scrolled into view first)."""
         box = self.wait_for(
@@ -252,13 +262,7 @@ def chromium(profile: Path, *, width: int = 1440, height: int = 1000) -> Iterato
             page = Page(connection, session)
             for domain in ("Page", "Runtime", "Network", "Log"):
                 page.call(f"{domain}.enable")
-            page.call(
-                "Emulation.setDeviceMetricsOverride",
-                width=width,
-                height=height,
-                deviceScaleFactor=1,
-                mobile=False,
-            )
+            page.set_viewport(width, height)
             yield page
             with suppress(Exception):
                 connection.call("Browser.close", timeout_s=10)
