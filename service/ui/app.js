@@ -17,7 +17,9 @@
   const SEVERITY = { severe_wear: 3, normal_wear: 2, good_lubrication: 1 };
   // The list's order, most in need of action first: the staged assets by severity, then the ones whose
   // sensors need attention (stale, out of calibration), then warming up; assets without data come last.
-  const STATUS_RANK = { stale: -1, out_of_calibration: -1, warming_up: -2 };
+  // Sensors that need attention (the asset's condition is unknown) rank below wear that is known, above
+  // good lubrication that is known.
+  const STATUS_RANK = { stale: 1.5, out_of_calibration: 1.5, warming_up: -2 };
   const NO_DATA_RANK = -3;
   const STATUS_TEXT = {
     ok: "assessed",
@@ -251,7 +253,7 @@
     if (!assessment) return NO_DATA_RANK;
     const key = stageKey(assessment);
     if (key !== "none") return SEVERITY[key];
-    return STATUS_RANK[assessment.status] !== undefined ? STATUS_RANK[assessment.status] : -1;
+    return STATUS_RANK[assessment.status] !== undefined ? STATUS_RANK[assessment.status] : 1.5;
   }
 
   const notAssessed = (assessment) => Boolean(assessment && assessment.flags.includes("not_assessed"));

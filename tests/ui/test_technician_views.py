@@ -51,13 +51,13 @@ def natural_key(asset_id: str) -> list[Any]:
 
 
 def need_for_action(assessment: dict[str, Any] | None) -> int:
-    """The page's rank of an asset, most urgent first: the staged ones by severity, then the ones whose
-    sensors need attention, then warming up, then no data."""
+    """The page's rank of an asset, most urgent first: severe and normal wear, then the ones whose
+    sensors need attention (their condition is unknown), then good lubrication, warming up, no data."""
     if assessment is None:
         return 6
     if assessment["status"] == "ok":
-        return ["severe_wear", "normal_wear", "good_lubrication"].index(assessment["stage"])
-    return {"stale": 3, "out_of_calibration": 3, "warming_up": 4}[assessment["status"]]
+        return {"severe_wear": 0, "normal_wear": 1, "good_lubrication": 3}[assessment["stage"]]
+    return {"stale": 2, "out_of_calibration": 2, "warming_up": 4}[assessment["status"]]
 
 
 @pytest.fixture(scope="module")
@@ -173,9 +173,9 @@ def test_the_list_ranks_assets_by_need_for_action_with_natural_ids(page: Any, fl
     shown = page.evaluate("[...document.querySelectorAll('#asset-rows tr')].map(r => r.dataset.assetId)")
     expected = sorted(ids, key=lambda a: (need_for_action(latest[a]), natural_key(a)))
     assert shown == expected
-    # What the fixture made, spelled out: the stale and out-of-calibration assets come before warming
-    # up and before the thirty assets without data, and bulk-2 comes before bulk-10.
-    assert shown[:6] == ["rig-severe", "rig-normal", "rig-good", "fan-stale", "mill-ooc", "pump-warm"]
+    # What the fixture made, spelled out: the stale and out-of-calibration assets come after known wear
+    # and before good lubrication, warming up and the thirty assets without data; bulk-2 before bulk-10.
+    assert shown[:6] == ["rig-severe", "rig-normal", "fan-stale", "mill-ooc", "rig-good", "pump-warm"]
     assert shown[6:] == [f"bulk-{k}" for k in range(1, BULK + 1)]
 
 
