@@ -68,8 +68,27 @@ class _StartTrackingSend:
         await self.send(message)
 
 
+class _HeadSend:
+    """A GET's response as the answer to HEAD (RFC 9110 section 9.3.2): the same status and headers,
+    Content-Length included, and no body."""
+
+    def __init__(self, send: Send) -> None:
+        self.send = send
+        self.ended = False
+
+    async def __call__(self, message: Message) -> None:
+        if message["type"] != "http.response.body":
+            await self.send(message)
+        elif not self.ended:
+            self.ended = True
+            await self.send({"type": "http.response.body", "body": b"", "more_body": False})
+
+
 class RequestLimitsMiddleware:
     """Refuse bodies over ``max_body_bytes`` (413) and bodies slower than ``body_read_timeout_s`` (408).
+
+    It also answers HEAD wherever GET is answered (FastAPI routes only the methods they declare): the
+    request goes in as GET and the answer goes out without its body.
 
     A declared ``Content-Length`` over the limit is refused before the application runs. Otherwise the
     byte count and the deadline are checked as the body is received; the errors are HTTP exceptions, so
@@ -117,8 +136,11 @@ class RequestLimitsMiddleware:
             return message
 
         tracked = _StartTrackingSend(send)
+        inner_scope, inner_send = scope, tracked
+        if scope.get("method") == "HEAD":
+            inner_scope, inner_send = {**scope, "method": "GET"}, _HeadSend(tracked)
         try:
-            await self.app(scope, limited_receive, tracked)
+            await self.app(inner_scope, limited_receive, inner_send)
         except (BodyTooLargeError, BodyReadTimeoutError) as exc:
             # Raised where no handler caught it (outside FastAPI's routing); answer if we still can.
             if tracked.started:

@@ -41,6 +41,18 @@ def test_healthz_and_readyz_on_a_migrated_database(client: TestClient, migrated_
     }
 
 
+def test_head_is_answered_wherever_get_is(client: TestClient) -> None:
+    """RFC 9110 section 9.3.2 (found by a review: every GET resource answered HEAD with 405): the same
+    status and headers as GET, Content-Length included, and no body; a path without GET still 405."""
+    for path in ("/healthz", "/readyz", "/v1/assets", "/ui/", "/openapi.json", "/v1/assets/nope"):
+        got, head = client.get(path), client.head(path)
+        assert (head.status_code, head.content) == (got.status_code, b""), path
+        assert head.headers["content-type"] == got.headers["content-type"], path
+        assert head.headers["content-length"] == got.headers["content-length"] == str(len(got.content)), path
+    refused = client.head("/v1/assets/p/vibration")
+    assert (refused.status_code, refused.headers["allow"], refused.content) == (405, "POST", b"")
+
+
 def test_readyz_turns_ready_once_migrated_without_restart(database_url: str, tmp_path: Path) -> None:
     app = create_app(Settings(database_url=database_url, data_dir=tmp_path))
     with TestClient(app) as client:
