@@ -136,7 +136,8 @@ class RequestLimitsMiddleware:
             return message
 
         tracked = _StartTrackingSend(send)
-        inner_scope, inner_send = scope, tracked
+        inner_scope: Scope = scope
+        inner_send: Send = tracked
         if scope.get("method") == "HEAD":
             inner_scope, inner_send = {**scope, "method": "GET"}, _HeadSend(tracked)
         try:
