@@ -21,6 +21,7 @@
   // good lubrication that is known.
   const STATUS_RANK = { stale: 1.5, out_of_calibration: 1.5, warming_up: -2 };
   const NO_DATA_RANK = -3;
+  const UNREADABLE_RANK = 1.5; // like a sensor fault: the asset's condition is unknown
   const STATUS_TEXT = {
     ok: "assessed",
     warming_up: "warming up: too little history since the last reset to name a stage",
@@ -57,7 +58,8 @@
   const MAX_ITEMS = 10000;
   const REFRESH_MS = 60000;
 
-  const state = { assets: [], latest: new Map(), selected: null, loading: null, pageLimit: 1000 };
+  // unreadable: asset id -> the ApiError its latest assessment gave (one asset's fault stays its own).
+  const state = { assets: [], latest: new Map(), unreadable: new Map(), selected: null, loading: null, pageLimit: 1000 };
   const $ = (id) => document.getElementById(id);
 
   class NeedKey extends Error {}
@@ -299,8 +301,9 @@
   function renderAssets() {
     const rows = $("asset-rows");
     rows.replaceChildren();
+    const rankOfAsset = (id) => (state.unreadable.has(id) ? UNREADABLE_RANK : rankOf(state.latest.get(id)));
     const sorted = [...state.assets].sort((a, b) => {
-      const ra = rankOf(state.latest.get(a.asset_id)), rb = rankOf(state.latest.get(b.asset_id));
+      const ra = rankOfAsset(a.asset_id), rb = rankOfAsset(b.asset_id);
       return rb - ra || naturalCompare(a.asset_id, b.asset_id);
     });
     for (const asset of sorted) {
@@ -310,18 +313,22 @@
         node("span", { class: "asset-name", text: asset.name }),
         node("span", { class: "asset-id", text: asset.asset_id }),
       ]);
-      const stageCell = node("td", {}, [badge(latest)]);
-      if (latest && key !== "none") {
+      const error = state.unreadable.get(asset.asset_id);
+      const stageCell = node("td", {}, [error ? node("span", { class: "badge none", "data-stage": "none", text: "Could not be read" }) : badge(latest)]);
+      if (error) {
+        stageCell.append(node("div", { class: "status-text", text: `the server answered ${error.status}: ${error.message}` }));
+      } else if (latest && key !== "none") {
         stageCell.append(node("span", { class: "prob", text: ` ${percent(latest.probabilities[key])}` }));
       } else if (latest) {
         stageCell.append(node("div", { class: "status-text", text: STATUS_TEXT[latest.status] || latest.status }));
       }
       const seen = node("td", {}, latest ? [
         node("time", { datetime: latest.measured_at, title: when(latest.measured_at), text: ago(latest.measured_at) }),
-      ] : ["none"]);
+      ] : [error ? "unknown" : "none"]);
       const row = node("tr", {
         class: `asset-row${asset.asset_id === state.selected ? " selected" : ""}`,
-        "data-asset-id": asset.asset_id, "data-stage": key, "data-status": latest ? latest.status : "none",
+        "data-asset-id": asset.asset_id, "data-stage": key,
+        "data-status": error ? "unreadable" : latest ? latest.status : "none",
         "aria-current": asset.asset_id === state.selected ? "true" : null,
       }, [node("td", {}, [link]), stageCell, seen]);
       rows.append(row);
@@ -600,11 +607,25 @@
     state.loading = token;
     const detail = $("detail-body");
     detail.dataset.loading = "true";
-    const [asset, stage, spectrum] = await Promise.all([
-      api(`/assets/${enc(assetId)}`, { allowMissing: true }),
-      api(`/assets/${enc(assetId)}/stage`, { allowMissing: true }),
-      api(`/assets/${enc(assetId)}/spectrum`, { allowMissing: true }),
-    ]);
+    let asset, stage, spectrum;
+    try {
+      [asset, stage, spectrum] = await Promise.all([
+        api(`/assets/${enc(assetId)}`, { allowMissing: true }),
+        api(`/assets/${enc(assetId)}/stage`, { allowMissing: true }),
+        api(`/assets/${enc(assetId)}/spectrum`, { allowMissing: true }),
+      ]);
+    } catch (error) {
+      if (!(error instanceof ApiError)) throw error;
+      if (state.loading !== token) return false;
+      state.unreadable.set(assetId, error);
+      showEmpty(`The data of asset "${assetId}" could not be read: the server answered ${error.status} ` +
+        `(${error.message}). Other assets are not affected; if this lasts, tell whoever runs lubmon.`, assetId);
+      $("detail-empty").dataset.unreadable = assetId;
+      delete detail.dataset.loading;
+      delete detail.dataset.asset;
+      return false;
+    }
+    state.unreadable.delete(assetId);
     if (!asset) {
       if (state.loading !== token) return false;
       showEmpty(`Asset "${assetId}" was not found. The link may be mistyped, or the asset was removed; ` +
@@ -665,6 +686,7 @@
     empty.classList.toggle("not-found", Boolean(missing));
     if (missing) empty.dataset.missing = missing;
     else delete empty.dataset.missing;
+    delete empty.dataset.unreadable;
     empty.hidden = false;
     $("detail-body").hidden = true;
   }
@@ -730,11 +752,19 @@
       try {
         state.assets = await listAssets();
         const latest = new Map();
+        const unreadable = new Map();
         await eachLimited(state.assets, 6, async (asset) => {
-          const stage = await api(`/assets/${enc(asset.asset_id)}/stage`, { allowMissing: true });
-          latest.set(asset.asset_id, stage ? stage.assessment : null);
+          try {
+            const stage = await api(`/assets/${enc(asset.asset_id)}/stage`, { allowMissing: true });
+            latest.set(asset.asset_id, stage ? stage.assessment : null);
+          } catch (error) {
+            // A key problem or no answer at all concerns the whole page; an error answer, this asset.
+            if (!(error instanceof ApiError)) throw error;
+            unreadable.set(asset.asset_id, error);
+          }
         });
         state.latest = latest;
+        state.unreadable = unreadable;
         state.selected = selectedFromHash();
         $("key-prompt").hidden = true;
         $("main").hidden = false;

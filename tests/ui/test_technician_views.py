@@ -16,10 +16,12 @@ Every wait is on a DOM condition (``Page.wait_for``); nothing sleeps to synchron
 
 from __future__ import annotations
 
+import base64
 import csv
 import json
 import os
 import re
+import time
 import urllib.request
 from collections.abc import Iterator
 from datetime import datetime, timedelta
@@ -363,4 +365,89 @@ def test_an_unreachable_server_is_said_in_plain_words(page: Any, fleet: dict[str
         "document.body.dataset.state === 'ready' && document.getElementById('banner').hidden",
         timeout_s=TIMEOUT_S,
         what="the banner gone once lubmon answers again",
+    )
+
+
+def answer_with_a_server_error(page: Any, done: str, *, what: str, answered: set[str]) -> None:
+    """Until ``done`` (a page expression) is truthy, answer every request paused by ``Fetch.enable``
+    with a 500 problem, as a server would for a bad row of that asset. ``answered`` holds the request
+    ids answered so far (the page's event list keeps them all)."""
+    problem = {
+        "type": "/problems/internal-error",
+        "title": "Internal error",
+        "status": 500,
+        "detail": "an unexpected error occurred; it has been logged",
+    }
+    body = base64.b64encode(json.dumps(problem).encode()).decode()
+    before = len(answered)
+    deadline = time.monotonic() + TIMEOUT_S
+    while not page.evaluate(done):
+        for paused in page.events("Fetch.requestPaused"):
+            if paused["requestId"] not in answered:
+                answered.add(paused["requestId"])
+                page.call(
+                    "Fetch.fulfillRequest",
+                    requestId=paused["requestId"],
+                    responseCode=500,
+                    responseHeaders=[{"name": "Content-Type", "value": "application/problem+json"}],
+                    body=body,
+                )
+        if time.monotonic() > deadline:
+            raise AssertionError(f"waited {TIMEOUT_S} s for {what}")
+        time.sleep(0.05)  # polling the browser's events, not synchronising the page
+    assert len(answered) > before, "no request of that asset was intercepted"
+
+
+def test_one_asset_the_server_cannot_read_does_not_take_the_page_down(
+    page: Any, fleet: dict[str, Any]
+) -> None:
+    """Found by a review: one asset whose /stage answered 500 made the whole page say "Could not load
+    the data", for every asset. Now that asset's row (and its detail) says it could not be read, and
+    the rest of the list is shown as usual."""
+    base = fleet["base"]
+    load(page, base + "/ui/")
+    answered: set[str] = {e["requestId"] for e in page.events("Fetch.requestPaused")}
+    page.call("Fetch.enable", patterns=[{"urlPattern": "*/v1/assets/rig-good/*", "requestStage": "Request"}])
+    try:
+        page.click("#refresh")
+        answer_with_a_server_error(
+            page,
+            "document.body.dataset.state === 'ready' && "
+            "document.querySelector('tr[data-asset-id=\"rig-good\"]').dataset.status === 'unreadable'",
+            what="the list with rig-good unreadable",
+            answered=answered,
+        )
+        rows = page.evaluate(
+            "[...document.querySelectorAll('#asset-rows tr')]"
+            ".map(r => [r.dataset.assetId, r.dataset.status, r.textContent])"
+        )
+        by_id = {asset: (status, text) for asset, status, text in rows}
+        assert by_id["rig-good"][0] == "unreadable"
+        assert "Could not be read" in by_id["rig-good"][1]
+        assert "the server answered 500" in by_id["rig-good"][1]
+        assert by_id["rig-severe"][0] == "ok"
+        assert len(rows) == len(get(base, "/v1/assets?limit=1000")["items"])
+        assert page.evaluate("document.getElementById('banner').hidden")  # no page-wide error
+        # Unknown condition ranks like a sensor fault: after known wear, before good lubrication.
+        order = [asset for asset, _, _ in rows]
+        assert order.index("rig-normal") < order.index("rig-good") < order.index("pump-warm")
+        page.evaluate("location.hash = '#asset=rig-good'")
+        answer_with_a_server_error(
+            page,
+            "document.getElementById('detail-empty').dataset.unreadable === 'rig-good'",
+            what="the detail saying rig-good could not be read",
+            answered=answered,
+        )
+        text = page.evaluate("document.getElementById('detail-empty').textContent")
+        assert 'The data of asset "rig-good" could not be read: the server answered 500' in text
+        assert page.evaluate("document.getElementById('banner').hidden")
+        page.screenshot(ARTIFACTS / "ui-one-asset-unreadable.png")
+    finally:
+        page.call("Fetch.disable")
+    page.click("#refresh")
+    page.wait_for(
+        "document.body.dataset.state === 'ready' && "
+        "document.querySelector('tr[data-asset-id=\"rig-good\"]').dataset.status === 'ok'",
+        timeout_s=TIMEOUT_S,
+        what="rig-good readable again",
     )
