@@ -65,8 +65,8 @@ def plot_indicators(columns: Mapping[str, Sequence[Any]], path: Path, title: str
     sample = [float(v) for v in columns["sample"]]
     stages = [str(v) for v in columns["stage"]]
     panels = (
-        ("oft_m", 1e6, "OFT [um]", "(a) oil film thickness"),
-        ("wsr_m", 1e6, "WSR [um]", "(b) wear surface roughness"),
+        ("oft_m", 1e6, "OFT [µm]", "(a) oil film thickness"),
+        ("wsr_m", 1e6, "WSR [µm]", "(b) wear surface roughness"),
         ("crf_hz", 1.0, "CRF [Hz]", "(c) contact resonance frequency"),
         ("crfa", 1.0, "CRFA [(m/s^2)^2/Hz]", "(d) CRF amplitude"),
     )
@@ -74,7 +74,12 @@ def plot_indicators(columns: Mapping[str, Sequence[Any]], path: Path, title: str
     for ax, (col, scale, ylabel, name) in zip(axes.flat, panels, strict=True):
         for first, last, stage in stage_blocks(stages):
             ax.axvspan(sample[first] - 0.5, sample[last] + 0.5, color=STAGE_COLOURS[stage], lw=0)
-        ax.plot(sample, [float(v) * scale for v in columns[col]], "o-", ms=3, color="k", lw=0.8)
+        values = [float(v) * scale for v in columns[col]]
+        ax.plot(sample, values, "o-", ms=3, color="k", lw=0.8)
+        if col == "crfa" and min(values) > 0:
+            # CRFA spans orders of magnitude (near zero while the film holds, then rising): on a linear
+            # axis the whole good-lubrication phase would be a flat line at zero.
+            ax.set_yscale("log")
         ax.set_ylabel(ylabel)
         ax.set_title(name, fontsize=10)
         ax.set_xlim(sample[0] - 0.5, sample[-1] + 0.5)
@@ -102,6 +107,8 @@ def plot_weights(path: Path, x: Any, weights: Any, method: str) -> Path:
         ax.plot(x, weights[:, i], "o-", ms=3)
         ax.set_title(f"weight of {label[INDICATORS[i]]}")
         ax.set_ylim(-0.02, 1.02)
+        ax.set_ylabel("weight [-]")
+    for ax in axes[1]:
         ax.set_xlabel("sample")
     fig.suptitle(f"CRITIC weights ({method} method; cf. Xu et al. 2025 Fig. 9)")
     fig.tight_layout()
@@ -120,8 +127,11 @@ def plot_memberships(path: Path, x: Any, memberships: Any, method: str) -> Path:
             ax.plot(
                 x, memberships[:, i, k], "o-", ms=3, color=STAGE_LINE_COLOURS[s], label=s.replace("_", " ")
             )
-        ax.set_title(f"{'membership' if method == 'paper' else 'stage evidence'} of {label[INDICATORS[i]]}")
+        kind = "membership" if method == "paper" else "stage evidence"
+        ax.set_title(f"{kind} of {label[INDICATORS[i]]}")
         ax.set_ylim(-0.02, 1.02)
+        ax.set_ylabel(f"{kind} [-]")
+    for ax in axes[1]:
         ax.set_xlabel("sample")
     axes.flat[0].legend(fontsize=7)
     fig.suptitle(f"Per-indicator memberships ({method} method; cf. Fig. 10)")
