@@ -11,13 +11,12 @@ from __future__ import annotations
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from importlib.metadata import PackageNotFoundError, version
 
 import anyio.to_thread
 from fastapi import FastAPI
 from sqlalchemy.engine import Engine
 
-from service import ui
+from service import package_version, ui
 from service.api import assets, calibrations, health, history, problems, readings
 from service.api import metrics as metrics_api
 from service.api.lane import VibrationLane
@@ -46,13 +45,6 @@ DESCRIPTION = (
     "Online lubrication condition monitoring (Xu et al., Lubricants 2025, 13, 383). Every error is an "
     "RFC 9457 problem (application/problem+json); GET /problems lists the problem types."
 )
-
-
-def _package_version() -> str:
-    try:
-        return version("lubmon")
-    except PackageNotFoundError:  # running from a source tree that was never installed
-        return "0+unknown"
 
 
 def database_report(engine: Engine, heads: tuple[str, ...]) -> str:
@@ -141,7 +133,7 @@ def create_app(settings: Settings, *, metrics: Metrics | None = None, vibration_
             engine.dispose()
             logger.info("stopped")
 
-    app = FastAPI(title="lubmon", version=_package_version(), description=DESCRIPTION, lifespan=lifespan)
+    app = FastAPI(title="lubmon", version=package_version(), description=DESCRIPTION, lifespan=lifespan)
     install_error_handlers(app)
     # add_middleware wraps what is already there, so the last one added is the outermost.
     if vibration_lane:

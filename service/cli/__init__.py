@@ -18,6 +18,8 @@ import sys
 import textwrap
 from collections.abc import Callable, Sequence
 
+from service import package_version
+
 Handler = Callable[[argparse.Namespace], int]
 
 # Wrapped here, for the commands whose help keeps its own line breaks (RawDescriptionHelpFormatter).
@@ -45,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         epilog=EXIT_STATUS,
     )
+    parser.add_argument("--version", action="version", version=f"lubmon {package_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
         if info.name.startswith("_"):

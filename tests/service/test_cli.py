@@ -265,3 +265,12 @@ def test_every_lubmon_parser_reads_negative_numbers_alike() -> None:
     every = parsers(build_parser())
     assert len(every) > len(_commands())  # the commands and their actions (db upgrade, keys list, ...)
     assert all(isinstance(parser, LubmonArgumentParser) for parser in every)
+
+
+def test_version_is_the_installed_packages(capsys: pytest.CaptureFixture[str]) -> None:
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out == f"lubmon {version('lubmon')}\n"
