@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import struct
 import urllib.request
 from collections import Counter
@@ -119,14 +118,7 @@ def served(
 
 
 @pytest.fixture(scope="module")
-def page(cdp: ModuleType, served: dict[str, Any]) -> Iterator[Any]:
-    if not Path(cdp.CHROMIUM).exists():
-        message = (
-            f"needs {cdp.CHROMIUM} (Debian's chromium; scripts/install-system-deps.sh, run by make test)"
-        )
-        if os.environ.get("CI", "").strip().lower() in ("1", "true", "yes"):
-            pytest.fail(f"{message}; CI=true: the browser test must run", pytrace=False)
-        pytest.skip(message)
+def page(cdp: ModuleType, chromium_present: None, served: dict[str, Any]) -> Iterator[Any]:
     with cdp.chromium(served["root"] / "chromium-profile") as tab:
         yield tab
 

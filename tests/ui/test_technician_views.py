@@ -19,7 +19,6 @@ from __future__ import annotations
 import base64
 import csv
 import json
-import os
 import re
 import time
 import urllib.request
@@ -128,14 +127,7 @@ def fleet(
 
 
 @pytest.fixture(scope="module")
-def page(cdp: ModuleType, fleet: dict[str, Any]) -> Iterator[Any]:
-    if not Path(cdp.CHROMIUM).exists():
-        message = (
-            f"needs {cdp.CHROMIUM} (Debian's chromium; scripts/install-system-deps.sh, run by make test)"
-        )
-        if os.environ.get("CI", "").strip().lower() in ("1", "true", "yes"):
-            pytest.fail(f"{message}; CI=true: the browser test must run", pytrace=False)
-        pytest.skip(message)
+def page(cdp: ModuleType, chromium_present: None, fleet: dict[str, Any]) -> Iterator[Any]:
     with cdp.chromium(fleet["root"] / "chromium-profile", width=WIDE[0], height=WIDE[1]) as tab:
         yield tab
 
