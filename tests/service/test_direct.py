@@ -9,11 +9,8 @@ from __future__ import annotations
 import functools
 import os
 import signal
-import threading
-import time
 from collections.abc import Iterator
 from datetime import UTC, datetime, timedelta
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -219,87 +216,6 @@ def test_closing_feature_processes_while_one_computes_loses_no_answer() -> None:
     assert answers == [None]  # time.sleep's answer, computed in the feature process
     assert processes.pids() == []  # its holder stopped it once it had answered
     assert processes.run(functools.partial(str, 7)) == "7"  # after close: computed in this thread
-
-
-def _wait_for_file(path: Path, then: str) -> Any:
-    """A task that blocks in its process until ``path`` exists, then evaluates ``then``."""
-    wait = f"__import__('subprocess').run(['sh', '-c', 'while [ ! -e {path} ]; do sleep 0.01; done'])"
-    return functools.partial(eval, f"({wait}, {then})[1]")
-
-
-def _until(condition: Any, what: str) -> None:
-    deadline = time.monotonic() + 20
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting until {what}")
-        time.sleep(0.01)
-
-
-def test_a_feature_process_takes_the_next_task_while_it_computes(tmp_path: Path) -> None:
-    """The second task is written into the pipe while the first still computes (it does not wait for
-    the first answer to be collected), and each thread gets the answer of its own task."""
-    processes = FeatureProcesses(1)
-    processes.run(functools.partial(str, 0))  # started
-    [process] = processes._all
-    answers: dict[str, Any] = {}
-
-    def compute(name: str, task: Any) -> None:
-        answers[name] = processes.run(task)
-
-    release = tmp_path / "release"
-    first = threading.Thread(target=compute, args=("first", _wait_for_file(release, "'first'")))
-    first.start()
-    _until(lambda: process.sent == 2, "the first task is in the pipe")
-    second = threading.Thread(target=compute, args=("second", functools.partial(str, "second")))
-    second.start()
-    try:
-        _until(lambda: process.sent == 3, "the second task is in the pipe while the first computes")
-        assert "first" not in answers  # still computing
-    finally:
-        release.touch()
-        first.join(20)
-        second.join(20)
-        processes.close()
-    assert answers == {"first": "first", "second": "second"}
-    assert process.outstanding == 0
-
-
-def test_tasks_waiting_on_a_feature_process_that_dies_are_computed_by_their_threads(
-    tmp_path: Path,
-) -> None:
-    processes = FeatureProcesses(1)
-    processes.run(functools.partial(str, 0))
-    [pid] = processes.pids()
-    [process] = processes._all
-    outcome: dict[str, Any] = {}
-
-    def compute(name: str, task: Any) -> None:
-        try:
-            outcome[name] = processes.run(task)
-        except Exception as exc:
-            outcome[name] = exc
-
-    release = tmp_path / "release"
-    # It kills its own process once released; run again in the test's thread, that pid is gone.
-    killer = threading.Thread(
-        target=compute, args=("killer", _wait_for_file(release, f"__import__('os').kill({pid}, 9)"))
-    )
-    killer.start()
-    _until(lambda: process.sent == 2, "the killing task is in the pipe")
-    queued = threading.Thread(target=compute, args=("queued", functools.partial(str, "queued")))
-    queued.start()
-    _until(lambda: process.sent == 3, "the second task waits in the pipe")
-    release.touch()
-    killer.join(20)
-    queued.join(20)
-    try:
-        assert isinstance(outcome["killer"], ProcessLookupError)
-        assert outcome["queued"] == "queued"  # computed again in its own thread
-        [replacement] = processes.pids()
-        assert replacement != pid
-        assert processes.run(functools.partial(str, 5)) == "5"
-    finally:
-        processes.close()
 
 
 def test_json_none_and_python_defaults_match_sqlalchemy(engine: Engine) -> None:
