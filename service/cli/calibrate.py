@@ -26,7 +26,13 @@ from pathlib import Path
 from typing import Any
 
 from service.cli._files import check_output_file, read_input_text
-from service.cli.simulate import SCENARIOS, add_scenario_options, run_scenario
+from service.cli.simulate import (
+    SCENARIOS,
+    add_scenario_options,
+    run_scenario,
+    scenario_options_given,
+    seed_of,
+)
 
 
 class SimulationUnavailableError(RuntimeError):
@@ -158,6 +164,10 @@ def _handle(args: argparse.Namespace) -> int:
             if not isinstance(given_settings, dict):
                 raise ValueError("--feature-settings must hold a JSON object")
         if args.data is not None:
+            given = scenario_options_given(args)
+            if given:
+                what = f"{given[0]} applies" if len(given) == 1 else f"{', '.join(given)} apply"
+                raise ValueError(f"{what} to --scenario only; --data gives the samples itself")
             path = Path(args.data)
             columns: Mapping[str, Sequence[object]] = read_csv_columns(path)
             provenance: dict[str, Any] = {
@@ -172,7 +182,7 @@ def _handle(args: argparse.Namespace) -> int:
             provenance = {
                 "source": "scenario",
                 "scenario": args.scenario,
-                "seed": args.seed,
+                "seed": seed_of(args),
                 "options": {
                     "load_n": args.load,
                     "speed_steps": args.speed_steps,

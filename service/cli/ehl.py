@@ -57,12 +57,14 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument(
         "--rho0", type=float, default=_DEFAULTS["rho0"], help="ambient density [kg/m^3] (880)"
     )
-    parser.add_argument("--viscosity", choices=("barus", "roelands"), default="barus", help="viscosity law")
+    parser.add_argument(
+        "--viscosity", choices=("barus", "roelands"), default="barus", help="viscosity law (default barus)"
+    )
     parser.add_argument(
         "--density",
         choices=("dowson-higginson", "incompressible"),
         default="dowson-higginson",
-        help="density law",
+        help="density law (default dowson-higginson)",
     )
     parser.add_argument(
         "--sq", type=float, default=None, help="composite RMS roughness [m]; smooth if omitted"

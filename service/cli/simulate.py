@@ -131,7 +131,7 @@ def run_scenario(args: argparse.Namespace) -> Any:
     try:
         return simulate(
             args.scenario,
-            seed=args.seed,
+            seed=seed_of(args),
             load_n=args.load,
             speed_steps=args.speed_steps,
             roughness_steps=args.roughness_steps,
@@ -172,12 +172,12 @@ def _handle(args: argparse.Namespace) -> int:
         if args.plot:
             stages = run.stages()
             counts = ", ".join(f"{stages.count(s)} {s.replace('_', ' ')}" for s in STAGE_COLOURS)
-            title = f"lubmon simulate --scenario {args.scenario} --seed {args.seed}: {counts}"
+            title = f"lubmon simulate --scenario {args.scenario} --seed {seed_of(args)}: {counts}"
             plot_indicators(run.to_columns(), Path(args.plot), title)
             written.append(args.plot)
         if args.windows:
             write_windows(Path(args.windows), run, start)
-            written.append(f"{args.windows}/ ({len(run.samples)} windows)")
+            written.append(f"{args.windows}/ (one window per sample)")
     except (ModelInputError, ValueError, OSError) as exc:
         print(f"lubmon simulate: {exc}", file=sys.stderr)
         return 2
@@ -188,10 +188,23 @@ def _handle(args: argparse.Namespace) -> int:
     return 0
 
 
+SCENARIO_OPTIONS = ("seed", "load", "speed_steps", "roughness_steps")
+
+
+def seed_of(args: argparse.Namespace) -> int:
+    """``--seed``, 0 when not given (None marks "not given", so that calibrate --data can tell)."""
+    return 0 if args.seed is None else int(args.seed)
+
+
+def scenario_options_given(args: argparse.Namespace) -> list[str]:
+    """The scenario options given on the command line, as ``--name``."""
+    return ["--" + name.replace("_", "-") for name in SCENARIO_OPTIONS if getattr(args, name) is not None]
+
+
 def add_scenario_options(parser: argparse.ArgumentParser) -> None:
     """The scenario options shared by ``simulate`` and ``calibrate``."""
     parser.add_argument(
-        "--seed", type=int, default=0, help="seed of the surfaces and vibration noise (default 0)"
+        "--seed", type=int, default=None, help="seed of the surfaces and vibration noise (default 0)"
     )
     parser.add_argument(
         "--load",

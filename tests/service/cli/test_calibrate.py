@@ -132,6 +132,23 @@ def test_scenario_option_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFix
     assert not (tmp_path / "c.json").exists()
 
 
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (["--seed", "0"], "--seed applies to --scenario only"),  # even the default, given on purpose
+        (["--seed", "5", "--load", "300"], "--seed, --load apply to --scenario only"),
+        (["--roughness-steps", "9"], "--roughness-steps applies to --scenario only"),
+    ],
+)
+def test_scenario_options_with_data_are_refused_not_ignored(
+    options: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "c.json"
+    assert main(["calibrate", "--data", str(DATA), *options, "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_bad_data_fails_with_a_message(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.csv"
     bad.write_text("sample,stage,oft_m\n1,good_lubrication,1e-6\n")
