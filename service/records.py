@@ -8,14 +8,12 @@ from typing import TYPE_CHECKING, Any
 
 from service.db.tables import Assessment, Asset, AssetEvent
 from service.positions import MonitoringConfig, ident_of
-from service.schemas.common import utc_text
+from service.schemas.common import AUTO_ID_PREFIX, utc_text
 from service.timeline import AssessmentRecord
 
 if TYPE_CHECKING:
     from service.features import ComputedReading
     from service.pipeline import IncomingReading
-
-AUTO_ID_PREFIX = "sha256-"
 
 
 def content_id(body_sha256: str) -> str:

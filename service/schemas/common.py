@@ -14,7 +14,15 @@ from typing import Annotated, Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import Field, PlainSerializer, PlainValidator, Strict, StringConstraints, WithJsonSchema
+from pydantic import (
+    AfterValidator,
+    Field,
+    PlainSerializer,
+    PlainValidator,
+    Strict,
+    StringConstraints,
+    WithJsonSchema,
+)
 from pydantic_core import PydanticCustomError
 
 from service.db.tables import IDENTIFIER_PATTERN
@@ -70,6 +78,25 @@ Rfc3339 = Annotated[
 
 Identifier = Annotated[str, StringConstraints(pattern=IDENTIFIER_PATTERN)]
 """1-64 ASCII letters, digits, '.', '_' or '-', starting with a letter or digit."""
+
+#: The prefix of the ids lubmon derives from an item's content (``service.records.content_id``).
+AUTO_ID_PREFIX: Final = "sha256-"
+
+
+def not_derived(value: str) -> str:
+    """A client's own reading or event id: not in the namespace of the ids derived from content, where
+    it could take the id another body will be given (whose post would then be refused as a conflict)."""
+    if value.startswith(AUTO_ID_PREFIX):
+        raise PydanticCustomError(
+            "reserved_id",
+            "ids starting with 'sha256-' are the ones lubmon derives from the content; leave the id out "
+            "to get one, or choose another",
+        )
+    return value
+
+
+ClientId = Annotated[Identifier, AfterValidator(not_derived)]
+"""An Identifier a client chooses for a reading or event (not starting with ``sha256-``)."""
 
 # Strict: a JSON true or "1" is not a number (lax validation would take them as 1.0); integers are.
 PositiveFloat = Annotated[float, Strict(), Field(gt=0, allow_inf_nan=False)]

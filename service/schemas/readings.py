@@ -7,13 +7,12 @@ from typing import Any, Final, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from service.db.tables import IDENTIFIER_PATTERN
 from service.schemas.base import ApiModel
 from service.schemas.common import (
+    ClientId,
     FiniteFloat,
     FloatArray1D,
     HeightArray,
-    Identifier,
     NonNegativeFloat,
     PositiveFloat,
     Rfc3339,
@@ -37,7 +36,7 @@ _TEMPERATURE: Final = f"Oil temperature at the time [°C], {TEMPERATURE_MIN_C:g}
 class ReadingMeta(ApiModel):
     """What every reading carries besides its data."""
 
-    reading_id: Identifier | None = Field(
+    reading_id: ClientId | None = Field(
         default=None,
         description=(
             "Client id of the reading, unique per asset: a repeat with the same id and body is answered with "
@@ -324,7 +323,7 @@ class VibrationQuery(BaseModel):
     unit: Literal["g", "m/s2"] | None = Field(
         default=None, description=f"Unit of the samples, default m/s2. {_QUERY}"
     )
-    reading_id: str | None = Field(default=None, pattern=IDENTIFIER_PATTERN, description=_QUERY)
+    reading_id: ClientId | None = Field(default=None, description=_QUERY)
     measured_at: str | None = Field(
         default=None,
         description=f"RFC 3339 time with zone. {_QUERY}",

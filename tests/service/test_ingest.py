@@ -437,3 +437,28 @@ def test_a_late_film_reading_recomputes_the_windows_after_it_like_a_sorted_repla
     history = api.all_history("late")
     assert [item["indicators"]["oft_m"] for item in history] == [9e-7, 9e-7, 8e-7, 8e-7]
     assert _history_without_times(history) == _history_without_times(api.all_history("sorted"))
+
+
+def test_client_ids_may_not_take_the_derived_ids_prefix(api: Any, dump_tables: Any) -> None:
+    """A client id "sha256-..." could be the id lubmon derives for another body, whose anonymous post
+    would then be refused as a conflict; so the prefix is lubmon's (a review's suggestion)."""
+    api.create_asset("p")
+    anonymous = {k: v for k, v in indicators_at(1).items() if k != "reading_id"}
+    derived = api.indicators("p", anonymous).json()["reading_id"]
+    assert derived.startswith("sha256-")
+    before = dump_tables()
+    for body in ({**indicators_at(2), "reading_id": derived}, {**indicators_at(3), "reading_id": "sha256-x"}):
+        problem = api.problem(api.indicators("p", body), 422, "validation-error")
+        assert problem["errors"][0]["loc"] == ["body", "reading_id"]
+        assert problem["errors"][0]["type"] == "reserved_id"
+    event = {"event_id": "sha256-mine", "occurred_at": "2025-06-01T00:30:00Z", "action": "oil_change"}
+    assert api.problem(api.event("p", event), 422, "validation-error")["errors"][0]["type"] == "reserved_id"
+    window = api.client.post(
+        "/v1/assets/p/vibration?sample_rate_hz=25600&dtype=float32&measured_at=2025-06-01T01:00:00Z"
+        "&reading_id=sha256-abc",
+        content=b"\0" * 8,
+        headers={**api.headers, "content-type": "application/octet-stream"},
+    )
+    assert api.problem(window, 422, "validation-error")["errors"][0]["loc"] == ["query", "reading_id"]
+    assert dump_tables() == before
+    assert api.indicators("p", anonymous).status_code == 200  # the derived id is still its body's
