@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from service.settings import Settings
@@ -18,7 +19,9 @@ request limits); the options below override them. The database must be migrated 
 ('lubmon db upgrade'); until it is, GET /readyz answers 503. While no API key exists, lubmon binds only
 to a loopback address and refuses any other ('lubmon keys create' makes one). With several workers the
 Prometheus metrics of all of them are merged through PROMETHEUS_MULTIPROC_DIR (default
-<data_dir>/prometheus-multiproc, emptied at start)."""
+<data_dir>/prometheus-multiproc): its prometheus-client files are deleted at start, and a directory that
+holds anything else ending in .db (the data directory, a database) is refused. Exit status: 0 after a
+clean stop, 1 when the workers failed to start, 2 for a configuration error."""
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -39,11 +42,25 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.set_defaults(handler=run)
 
 
+#: The files prometheus-client writes in PROMETHEUS_MULTIPROC_DIR: <type>_<pid>.db.
+METRICS_FILE = re.compile(r"^(counter|gauge|histogram|summary)_[a-z_]*\d+\.db$")
+
+
+_OWN_DIRECTORY = "give the metrics a directory of their own"
+
+
+class MetricsDirectoryError(ValueError):
+    """PROMETHEUS_MULTIPROC_DIR is not a directory of prometheus-client's own files."""
+
+
 def prepare_multiprocess_metrics(settings: Settings) -> Path | None:
     """Give several workers one metrics directory (PROMETHEUS_MULTIPROC_DIR), emptied before they start.
 
     Without it each worker counts alone and a scrape sees only the worker that answers it. With one
-    worker and no directory configured, metrics stay in memory.
+    worker and no directory configured, metrics stay in memory. Only prometheus-client's own files are
+    deleted (values of an earlier run's workers). A directory that is the data directory, holds the
+    SQLite database or holds any other ``.db`` file is refused (MetricsDirectoryError): emptying it
+    deleted the database once (a review found it).
     """
     from service.metrics import MULTIPROC_ENV
 
@@ -51,8 +68,24 @@ def prepare_multiprocess_metrics(settings: Settings) -> Path | None:
     if not configured and settings.workers == 1:
         return None
     directory = Path(configured) if configured else settings.data_dir / "prometheus-multiproc"
+    where = f"{MULTIPROC_ENV}={directory}"
+    if directory.resolve() == settings.data_dir.resolve():
+        raise MetricsDirectoryError(
+            f"{where} is the data directory; give the metrics a directory of their own"
+        )
+    database = settings.sqlite_path()
+    if database is not None and database.resolve().parent == directory.resolve():
+        raise MetricsDirectoryError(
+            f"{where} holds the SQLite database {database}; give the metrics their own"
+        )
     directory.mkdir(parents=True, exist_ok=True)
-    for stale in directory.glob("*.db"):  # values of an earlier run's workers
+    files = sorted(directory.glob("*.db"))
+    foreign = [f.name for f in files if not METRICS_FILE.match(f.name)]
+    if foreign:
+        raise MetricsDirectoryError(
+            f"{where} holds {', '.join(foreign)}, which prometheus-client did not write; {_OWN_DIRECTORY}"
+        )
+    for stale in files:
         stale.unlink()
     os.environ[MULTIPROC_ENV] = str(directory)
     return directory
@@ -95,9 +128,13 @@ def run(args: argparse.Namespace) -> int:
     for field in ("host", "port", "workers", "log_level", "data_dir", "database_url"):
         os.environ[ENV_PREFIX + field.upper()] = str(getattr(settings, field))
     configure_logging(settings.log_level)
-    prepare_multiprocess_metrics(settings)
+    try:
+        prepare_multiprocess_metrics(settings)
+    except MetricsDirectoryError as exc:
+        print(f"lubmon: {exc}", file=sys.stderr)
+        return 2
     one_math_thread()
-    uvicorn.run(
+    config = uvicorn.Config(
         "service.app:create_app_from_env",
         factory=True,
         host=settings.host,
@@ -108,6 +145,32 @@ def run(args: argparse.Namespace) -> int:
         access_log=False,
         server_header=False,
         proxy_headers=False,
-        timeout_graceful_shutdown=10,
+        timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
     )
-    return 0
+    return 0 if serve_until_stopped(config) else 1
+
+
+#: How long a stop waits for requests in flight [s] (a container's stop grace period must exceed it).
+GRACEFUL_SHUTDOWN_S = 10
+
+
+def serve_until_stopped(config: Any) -> bool:
+    """Run uvicorn (one process, or a supervisor of ``config.workers``) until it stops; whether it
+    started. ``uvicorn.run`` itself exits 3 when its one worker fails to start, and returns normally
+    when a supervised worker does, so a supervisor restarting on failure saw a clean stop."""
+    import uvicorn
+    from uvicorn.config import STARTUP_FAILURE
+    from uvicorn.supervisors import Multiprocess
+
+    if config.workers <= 1:
+        server = uvicorn.Server(config)
+        try:
+            server.run()
+        except SystemExit as exc:  # uvicorn's own exit when the application does not start
+            if exc.code != STARTUP_FAILURE:
+                raise
+            return False
+        return bool(server.started)
+    supervisor = Multiprocess(config, sockets=[config.bind_socket()])
+    supervisor.run()
+    return not any(process.exitcode == STARTUP_FAILURE for process in supervisor.processes)

@@ -192,3 +192,73 @@ def test_serve_prepares_one_metrics_directory_for_several_workers(
     assert prepare_multiprocess_metrics(Settings(data_dir=tmp_path, workers=2)) == directory
     assert os.environ["PROMETHEUS_MULTIPROC_DIR"] == str(directory)
     assert sorted(p.name for p in directory.iterdir()) == ["keep.txt"]  # only prometheus-client's files go
+    (directory / "gauge_livesum_77.db").write_bytes(b"stale")
+    prepare_multiprocess_metrics(Settings(data_dir=tmp_path, workers=2))
+    assert sorted(p.name for p in directory.iterdir()) == ["keep.txt"]
+
+
+@pytest.mark.parametrize(
+    ("layout", "message"),
+    [
+        ("data_dir", "is the data directory"),
+        ("database_inside", "holds the SQLite database"),
+        ("foreign_db", "holds other.db, which prometheus-client did not write"),
+    ],
+)
+def test_a_metrics_directory_that_holds_other_files_is_refused_and_left_alone(
+    layout: str, message: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Found by a review: PROMETHEUS_MULTIPROC_DIR set to the data directory made 'lubmon serve' delete
+    the SQLite database (every *.db went), and the service then started on an empty one."""
+    from service.cli.serve import MetricsDirectoryError, prepare_multiprocess_metrics
+    from service.settings import Settings
+
+    data = tmp_path / "var"
+    metrics = {"data_dir": data, "database_inside": tmp_path / "shared", "foreign_db": tmp_path / "m"}[layout]
+    metrics.mkdir(parents=True)
+    data.mkdir(exist_ok=True)
+    url = f"sqlite:///{metrics / 'lubmon.db'}" if layout == "database_inside" else ""
+    (metrics / ("other.db" if layout == "foreign_db" else "lubmon.db")).write_bytes(b"precious")
+    (metrics / "counter_1.db").write_bytes(b"stale")
+    before = sorted(p.name for p in metrics.iterdir())
+    monkeypatch.setenv("PROMETHEUS_MULTIPROC_DIR", str(metrics))
+    with pytest.raises(MetricsDirectoryError, match=message):
+        prepare_multiprocess_metrics(Settings(data_dir=data, database_url=url, workers=2))
+    assert sorted(p.name for p in metrics.iterdir()) == before  # nothing deleted
+
+
+def test_serve_refuses_the_data_directory_as_metrics_directory_and_keeps_the_database(
+    data_dir: Path, free_port: int
+) -> None:
+    process = start(
+        data_dir, free_port, "--workers", "2", env_extra={"PROMETHEUS_MULTIPROC_DIR": str(data_dir)}
+    )
+    assert process.wait(timeout=60) == 2
+    assert "is the data directory" in (data_dir.parent / "serve.log").read_text()
+    assert migrate.status(f"sqlite:///{data_dir / 'lubmon.db'}").at_head  # the database is intact
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_serve_exits_1_when_its_workers_cannot_start(
+    data_dir: Path, free_port: int, tmp_path: Path, workers: str
+) -> None:
+    """Found by a review: with 2 workers a start-up failure of every worker ended 'lubmon serve' with
+    status 0 (a supervisor restarting on failure saw a clean stop), with 1 worker with uvicorn's 3."""
+    hook = tmp_path / "hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(
+        "import service.app\n\n\n"
+        "def refuse(sessions):\n"
+        "    raise RuntimeError('injected start-up failure')\n\n\n"
+        "service.app.prepare_database = refuse\n"
+    )
+    path = os.pathsep.join(p for p in (str(hook), os.environ.get("PYTHONPATH", "")) if p)
+    process = start(data_dir, free_port, "--workers", workers, env_extra={"PYTHONPATH": path})
+    try:
+        code = process.wait(timeout=120)
+    finally:
+        log = stop(process, data_dir)
+    assert "injected start-up failure" in log
+    assert code == 1, log
