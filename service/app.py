@@ -74,6 +74,23 @@ def prepare_database(sessions: SessionFactories) -> bool:
         return False
 
 
+def restore_asset_metrics(sessions: SessionFactories, metrics: Metrics) -> int:
+    """Set every stored asset's gauges from the database (one query); best effort, the count restored.
+
+    An unreachable or unmigrated database restores nothing: the series then appear with each asset's next
+    write, as they would without this.
+    """
+    try:
+        with sessions.read() as session:
+            rows = repositories.asset_metrics_rows(session)
+    except Exception as exc:
+        # Like prepare_database: an unmigrated or unreachable database; /readyz says so.
+        logger.debug("asset metrics not restored at start-up: %s", type(exc).__name__)
+        return 0
+    metrics.restore_assets(rows)
+    return len(rows)
+
+
 def create_app(settings: Settings, *, metrics: Metrics | None = None, vibration_lane: bool = True) -> FastAPI:
     """A lubmon application for ``settings``. Tests build their own with their own database and metrics.
 
@@ -107,6 +124,7 @@ def create_app(settings: Settings, *, metrics: Metrics | None = None, vibration_
                     "create one with 'lubmon keys create' before binding to another address",
                     settings.host,
                 )
+            await anyio.to_thread.run_sync(restore_asset_metrics, sessions, app_metrics)
             pipeline = Pipeline(settings=settings, sessions=sessions, metrics=app_metrics)
             logger.info(
                 "features computed %s (LUBMON_FEATURE_PROCESSES=%s; %.3g CPUs, LUBMON_WORKERS=%d)",

@@ -3,7 +3,8 @@
 Names follow the Prometheus conventions (``lubmon_`` prefix, base units in the name, ``_total`` for
 counters, ``_seconds`` histograms); ``docs/operations.md`` lists them, and they are the contract of the
 dashboards and alert rules. Per-asset series carry only the ids of registered assets: they are set after
-a successful write for an asset that exists, so a request naming an unknown asset creates no series.
+a successful write for an asset that exists, so a request naming an unknown asset creates no series, and
+at start-up from the database for every stored asset (:meth:`Metrics.restore_assets`).
 
 Several worker processes
     With ``PROMETHEUS_MULTIPROC_DIR`` set (``lubmon serve --workers N`` sets it), prometheus-client keeps
@@ -31,6 +32,7 @@ from prometheus_client import (
 from prometheus_client.multiprocess import MultiProcessCollector
 
 if TYPE_CHECKING:
+    from service.db.repositories import AssetMetricsRow
     from service.timeline import AssessmentRecord
 
 MULTIPROC_ENV: Final = "PROMETHEUS_MULTIPROC_DIR"
@@ -199,6 +201,20 @@ class Metrics:
         for status in ASSESSMENT_STATUSES:
             self.status.labels(asset_id=asset_id, status=status).set(0)
 
+    def restore_assets(self, rows: Sequence[AssetMetricsRow]) -> None:
+        """Set the per-asset gauges of stored assets at start-up, as the database has them.
+
+        A restart starts with no series (the multiprocess files are removed); without this an asset that
+        sends nothing after it would have no series at all, and the readings alerts would not see it. Each
+        worker sets them: a ``mostrecent`` gauge shows the latest write, and these are the stored values.
+        """
+        for row in rows:
+            self.register_asset(row.asset_id)
+            if row.status is not None:
+                self._set_asset_gauges(row.asset_id, row.status, row.probabilities, row.indicators)
+            for kind, measured_at in row.last_reading_at.items():
+                self.last_reading.labels(asset_id=row.asset_id, kind=kind).set(measured_at.timestamp())
+
     def record_repeats(self, kinds: Sequence[str]) -> None:
         for kind in kinds:
             self.readings_repeated.labels(kind=kind).inc()
@@ -239,19 +255,26 @@ class Metrics:
                     self.transitions.labels(from_stage=stage, to_stage=record.stage).inc()
                 stage = record.stage
         if latest is not None:
-            self._set_asset_gauges(asset_id, latest)
+            self._set_asset_gauges(asset_id, latest.status, latest.probabilities, latest.indicators)
         for kind, timestamp in reading_times.items():
             self.last_reading.labels(asset_id=asset_id, kind=kind).set(timestamp)
 
-    def _set_asset_gauges(self, asset_id: str, record: AssessmentRecord) -> None:
+    def _set_asset_gauges(
+        self,
+        asset_id: str,
+        status: str,
+        probabilities: dict[str, float],
+        indicators: dict[str, float | None],
+    ) -> None:
+        """The gauges of an asset's latest assessment."""
         from service.db.tables import ASSESSMENT_STATUSES
 
-        for stage, probability in record.probabilities.items():
+        for stage, probability in probabilities.items():
             self.stage_probability.labels(asset_id=asset_id, stage=stage).set(probability)
-        for status in ASSESSMENT_STATUSES:
-            self.status.labels(asset_id=asset_id, status=status).set(1.0 if status == record.status else 0.0)
+        for name in ASSESSMENT_STATUSES:
+            self.status.labels(asset_id=asset_id, status=name).set(1.0 if name == status else 0.0)
         for field, gauge in self.indicators.items():
-            value = record.indicators.get(field)
+            value = indicators.get(field)
             if value is not None:
                 gauge.labels(asset_id=asset_id).set(value)
 

@@ -7,6 +7,8 @@ raised as the domain errors below, which :mod:`service.errors` turns into proble
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime
 from typing import Any
 
 import sqlalchemy as sa
@@ -15,10 +17,13 @@ from sqlalchemy.orm import Session
 from sqlalchemy.orm.exc import StaleDataError
 
 from service.db.tables import (
+    READING_KINDS,
     ApiKey,
+    Assessment,
     Asset,
     AssetState,
     CalibrationRecord,
+    Reading,
 )
 
 
@@ -136,6 +141,57 @@ def list_assets(session: Session, *, limit: int, after: str | None = None) -> li
     if after is not None:
         query = query.where(Asset.asset_id > after)
     return list(session.scalars(query))
+
+
+@dataclass(frozen=True, slots=True)
+class AssetMetricsRow:
+    """What the per-asset gauges of one asset show, as stored: its latest assessment and readings."""
+
+    asset_id: str
+    status: str | None
+    """Status of the latest assessment (None before the first one); ``probabilities`` and ``indicators``
+    are that assessment's, empty before it."""
+    probabilities: dict[str, float]
+    indicators: dict[str, float | None]
+    last_reading_at: dict[str, datetime]
+    """``measured_at`` of the newest reading of each kind the asset has."""
+
+
+def asset_metrics_rows(session: Session) -> list[AssetMetricsRow]:
+    """Every asset with its latest assessment and the time of its newest reading of each kind, in one query.
+
+    The newest reading of a kind is a correlated ``max(measured_at)``, which both engines answer from the
+    ``(asset_id, kind, measured_at, ...)`` index without reading the asset's other readings.
+    """
+    newest = [
+        sa.select(sa.func.max(Reading.measured_at))
+        .where(Reading.asset_id == Asset.asset_id, Reading.kind == kind)
+        .scalar_subquery()
+        .label(f"newest_{kind}")
+        for kind in READING_KINDS
+    ]
+    query = (
+        sa.select(Asset.asset_id, Assessment.status, Assessment.probabilities, Assessment.indicators, *newest)
+        .outerjoin(AssetState, AssetState.asset_id == Asset.asset_id)
+        .outerjoin(
+            Assessment,
+            sa.and_(Assessment.asset_id == Asset.asset_id, Assessment.sequence == AssetState.last_sequence),
+        )
+        .order_by(Asset.asset_id)
+    )
+    rows = []
+    for row in session.execute(query):
+        times = dict(zip(READING_KINDS, row[4:], strict=True))
+        rows.append(
+            AssetMetricsRow(
+                asset_id=row.asset_id,
+                status=row.status,
+                probabilities=dict(row.probabilities or {}),
+                indicators=dict(row.indicators or {}),
+                last_reading_at={kind: at for kind, at in times.items() if at is not None},
+            )
+        )
+    return rows
 
 
 UNCHANGED: Any = object()

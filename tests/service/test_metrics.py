@@ -18,10 +18,12 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+from service.app import create_app
 from service.db import repositories
 from service.db.engine import create_engine
 from service.db.session import session_factories
 from service.security import generate_key
+from service.settings import Settings
 
 INDICATORS = {"oft_m": 9e-7, "wsr_m": 6e-7, "crf_hz": 3100.0, "crfa": 0.01}
 EXPECTED_NAMES = {
@@ -108,6 +110,67 @@ def test_exposition_names_labels_and_promtool(client: TestClient, tmp_path: Path
     )
     assert lint.returncode == 0, lint.stdout + lint.stderr
     assert lint.stdout.strip() == ""  # not even a warning
+
+
+ASSET_SERIES = (
+    "lubmon_asset_stage_probability",
+    "lubmon_asset_status",
+    "lubmon_asset_oil_film_thickness_meters",
+    "lubmon_asset_wear_surface_roughness_meters",
+    "lubmon_asset_contact_resonance_frequency_hertz",
+    "lubmon_asset_contact_resonance_amplitude",
+    "lubmon_asset_last_reading_timestamp_seconds",
+)
+
+
+def asset_lines(text: str, asset_id: str) -> list[str]:
+    """The per-asset series lines of one asset in an exposition, sorted."""
+    return sorted(
+        line
+        for line in text.splitlines()
+        if line.startswith(ASSET_SERIES) and f'asset_id="{asset_id}"' in line
+    )
+
+
+def test_a_started_app_exports_the_stored_assets_before_any_request(
+    client: TestClient, app_settings: Settings
+) -> None:
+    """After a restart every stored asset has its series again, with the time of its newest reading."""
+    client.post("/v1/assets", json={"asset_id": "never-1", "name": "n"})
+    client.post("/v1/assets", json={"asset_id": "p", "name": "p"})
+    for k in (0, 3, 1):  # the last one is late: the gauge says 3, the newest
+        assert client.post("/v1/assets/p/indicators", json=reading(k)).status_code == 201
+    before = client.get("/metrics").text
+    assert asset_lines(before, "never-1")
+    with TestClient(create_app(app_settings)) as restarted:
+        # The lifespan has run; nothing but the scrape reaches the new app.
+        after = restarted.get("/metrics").text
+    assert sample(after, "lubmon_asset_status", asset_id="never-1", status="ok") == 0
+    assert sample(after, "lubmon_asset_last_reading_timestamp_seconds", asset_id="never-1") is None
+    assert (
+        sample(after, "lubmon_asset_last_reading_timestamp_seconds", asset_id="p", kind="indicators")
+        == 1748736003.0
+    )
+    # The latest assessment's gauges are those the first app exported, and the same series.
+    assert asset_lines(after, "p") == asset_lines(before, "p")
+    assert asset_lines(after, "never-1") == asset_lines(before, "never-1")
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+def test_two_workers_export_a_stored_asset_after_a_restart(
+    migrated_sqlite_url: str, start_server: Callable[..., Any], free_port: int
+) -> None:
+    """The operator's check: an asset registered before a restart of 'lubmon serve --workers 2' that never
+    reported still has its series after it, so LubmonAssetNeverReported sees it."""
+    server = start_server(migrated_sqlite_url, free_port, workers=2)
+    assert post_json(server.base + "/v1/assets", {"asset_id": "never-1", "name": "n"}) == 201
+    assert sample(get_text(server.base + "/metrics"), "lubmon_asset_status", asset_id="never-1") == 0
+    server.stop()
+    server = start_server(migrated_sqlite_url, free_port, workers=2)
+    for _ in range(6):  # whichever worker answers, the merged exposition has the series
+        text = get_text(server.base + "/metrics")
+        assert sample(text, "lubmon_asset_status", asset_id="never-1", status="ok") == 0, text
 
 
 def get_text(url: str, headers: dict[str, str] | None = None) -> str:
