@@ -23,9 +23,14 @@ from typing import Final
 DEFAULT_HOLD: Final = "15m"
 DEFAULT_STALE_AFTER: Final = "30m"
 DEFAULT_JOB: Final = "lubmon"
-# How far back the readings-stopped alert remembers an asset whose series vanished (a restart clears the
-# per-asset gauges until the asset's next reading).
-REMEMBER: Final = "1d"
+# How far back the readings-stopped alert remembers the newest reading of an asset whose series vanished
+# (its replica is down or gone; a restarted replica exports the gauges again from the database): this
+# many times --stale-after, at least a day, looked at every REMEMBER_STEP (Prometheus's default look-back
+# of an instant query, so no sample falls between two steps).
+REMEMBER_FACTOR: Final = 4
+REMEMBER_MIN_S: Final = 86400
+REMEMBER_STEP: Final = "5m"
+MAX_STALE_AFTER: Final = "7d"
 
 DESCRIPTION = f"""\
 Print lubmon's Prometheus rules: recording rules that combine the replicas' per-asset gauges, and alerts
@@ -137,12 +142,19 @@ FOOTER = """\
           description: >-
             lubmon has assessed asset {{ $labels.asset_id }} as severe wear for at least @hold@
             (probability now {{ $value | humanizePercentage }}). Act now: relubricate or stop.
-      # Remembers the last reading for @remember@ through max_over_time, so that it still fires when a
-      # restart has cleared the asset's gauges and no reading has come since.
+      # The newest reading over all replicas: the exported gauges (a restarted replica sets them again
+      # from the database), or, while an asset's series are missing (its replica down or gone), their
+      # newest value in the last @remember@ (sampled every @remember_step@). It fires while the asset is
+      # silent.
       - alert: LubmonAssetReadingsStopped
         expr: |
           time() - max by (asset_id) (
-            max_over_time(lubmon_asset_last_reading_timestamp_seconds{job="@job@"}[@remember@])
+            lubmon_asset_last_reading_timestamp_seconds{job="@job@"}
+            or max_over_time(
+              max by (asset_id) (
+                lubmon_asset_last_reading_timestamp_seconds{job="@job@"}
+              )[@remember@:@remember_step@]
+            )
           )
           > @stale_after_s@
         labels:
@@ -232,6 +244,16 @@ def duration_seconds(value: str) -> float:
     return seconds
 
 
+def format_duration(seconds: int) -> str:
+    """A whole number of seconds as a Prometheus duration in days, hours, minutes and seconds (``1d2h``)."""
+    parts = []
+    for unit, size in (("d", 86400), ("h", 3600), ("m", 60), ("s", 1)):
+        count, seconds = divmod(seconds, size)
+        if count:
+            parts.append(f"{count}{unit}")
+    return "".join(parts) or "0s"
+
+
 def render_rules(
     *, hold: str = DEFAULT_HOLD, stale_after: str = DEFAULT_STALE_AFTER, job: str = DEFAULT_JOB
 ) -> str:
@@ -251,13 +273,20 @@ def render_rules(
     Raises
     ------
     ValueError
-        For a malformed or zero duration, a sub-second readings limit, or a job name with characters
-        other than letters, digits and ``_.:-``.
+        For a malformed or zero duration, a sub-second readings limit or one longer than
+        :data:`MAX_STALE_AFTER`, or a job name with characters other than letters, digits and ``_.:-``.
     """
     duration_seconds(hold)
     stale_s = duration_seconds(stale_after)
     if stale_s != int(stale_s):
         raise ValueError(f"--stale-after {stale_after!r} must be a whole number of seconds")
+    if stale_s > duration_seconds(MAX_STALE_AFTER):
+        raise ValueError(
+            f"--stale-after {stale_after!r} is longer than {MAX_STALE_AFTER}: the readings-stopped alert "
+            f"looks back {REMEMBER_FACTOR} times it for replicas that went away, which must stay within "
+            "Prometheus's retention"
+        )
+    remember = format_duration(max(REMEMBER_MIN_S, REMEMBER_FACTOR * int(stale_s)))
     if not JOB.match(job):
         raise ValueError(f"the job name {job!r} may only have letters, digits and _.:-")
     latest = "".join(
@@ -272,7 +301,8 @@ def render_rules(
         ("@job@", job),
         ("@kinds@", ASSESSED_KINDS),
         ("@newest@", NEWEST),
-        ("@remember@", REMEMBER),
+        ("@remember@", remember),
+        ("@remember_step@", REMEMBER_STEP),
     ):
         text = text.replace(marker, value)
     return text
@@ -300,7 +330,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     render.add_argument(
         "--stale-after",
         default=DEFAULT_STALE_AFTER,
-        help=f"age of the newest reading at which 'readings stopped' fires (default {DEFAULT_STALE_AFTER})",
+        help="age of the newest reading at which 'readings stopped' fires "
+        f"(default {DEFAULT_STALE_AFTER}, at most {MAX_STALE_AFTER})",
     )
     render.add_argument(
         "--job", default=DEFAULT_JOB, help=f"Prometheus job scraping lubmon (default {DEFAULT_JOB})"

@@ -41,6 +41,17 @@ def test_a_sub_second_readings_limit_is_refused() -> None:
         render_rules(stale_after="1500ms")
 
 
+def test_a_readings_limit_longer_than_a_week_is_refused() -> None:
+    with pytest.raises(ValueError, match="longer than 7d"):
+        render_rules(stale_after="8d")
+
+
+@pytest.mark.parametrize(("stale_after", "look_back"), [("1h", "1d"), ("2d", "8d"), ("7d", "28d")])
+def test_the_readings_look_back_is_four_limits_and_at_least_a_day(stale_after: str, look_back: str) -> None:
+    expr = str(alerts(render_rules(stale_after=stale_after))["LubmonAssetReadingsStopped"]["expr"])
+    assert f"[{look_back}:5m]" in expr
+
+
 def test_a_job_name_with_quotes_is_refused() -> None:
     with pytest.raises(ValueError, match="may only have letters"):
         render_rules(job='lubmon"} or vector(1) #')

@@ -216,6 +216,65 @@ def test_a_rendered_hold_and_job_take_effect(tmp_path: Path) -> None:
     assert result.returncode != 0
 
 
+def stale_after_test() -> dict[str, Any]:
+    """A unit test for rules rendered with --stale-after 2d, 5-minute steps for 50 hours.
+
+    Both assets' readings stop at minute 10. a1's replica restarts at minute 60 (no series for 10
+    minutes) and exports the gauge again from the database; a2's replica goes away at minute 60 for good.
+    """
+    steps = 50 * 12
+
+    def series(asset_id: str, values: str) -> dict[str, str]:
+        labels = f'job="lubmon",instance="{asset_id}:8000",asset_id="{asset_id}",kind="vibration"'
+        return {"series": f"lubmon_asset_last_reading_timestamp_seconds{{{labels}}}", "values": values}
+
+    def firing(asset_id: str, ago: str) -> dict[str, Any]:
+        return {
+            "exp_labels": {"severity": "warning", "asset_id": asset_id},
+            "exp_annotations": {
+                "summary": f"Asset {asset_id} sends no readings",
+                "description": f"The newest reading of asset {asset_id} was measured {ago} ago (limit 2d). "
+                "Check its sensors and gateway.",
+            },
+        }
+
+    checks = [
+        {"eval_time": "47h", "alertname": "LubmonAssetReadingsStopped", "exp_alerts": []},
+        {
+            "eval_time": "48h15m",
+            "alertname": "LubmonAssetReadingsStopped",
+            "exp_alerts": [firing("a1", "2d 0h 5m 0s"), firing("a2", "2d 0h 5m 0s")],
+        },
+        {
+            "eval_time": "50h",
+            "alertname": "LubmonAssetReadingsStopped",
+            "exp_alerts": [firing("a1", "2d 1h 50m 0s"), firing("a2", "2d 1h 50m 0s")],
+        },
+    ]
+    return {
+        "rule_files": ["../rules/lubmon.yml"],
+        "evaluation_interval": "5m",
+        "tests": [
+            {
+                "interval": "5m",
+                "input_series": [
+                    series("a1", f"0+300x2 600x10 _x2 600x{steps - 14}"),
+                    series("a2", "0+300x2 600x10"),
+                ],
+                "alert_rule_test": checks,
+            }
+        ],
+    }
+
+
+def test_a_rendered_readings_limit_beyond_a_day_fires(tmp_path: Path) -> None:
+    """--stale-after 2d fires after 2 days, for a restarted replica and for one that went away."""
+    unit = tmp_path / "stale.yml"
+    unit.write_text(yaml.safe_dump(stale_after_test(), width=1000))
+    result = run_unit_test_against(render_rules(stale_after="2d"), unit, tmp_path)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
 def test_the_rules_select_only_lubmon_series_and_prometheus_builtins(
     rules: dict[str, Any], promql: ModuleType
 ) -> None:

@@ -90,12 +90,19 @@ groups:
           description: >-
             lubmon has assessed asset {{ $labels.asset_id }} as severe wear for at least 15m
             (probability now {{ $value | humanizePercentage }}). Act now: relubricate or stop.
-      # Remembers the last reading for 1d through max_over_time, so that it still fires when a
-      # restart has cleared the asset's gauges and no reading has come since.
+      # The newest reading over all replicas: the exported gauges (a restarted replica sets them again
+      # from the database), or, while an asset's series are missing (its replica down or gone), their
+      # newest value in the last 1d (sampled every 5m). It fires while the asset is
+      # silent.
       - alert: LubmonAssetReadingsStopped
         expr: |
           time() - max by (asset_id) (
-            max_over_time(lubmon_asset_last_reading_timestamp_seconds{job="lubmon"}[1d])
+            lubmon_asset_last_reading_timestamp_seconds{job="lubmon"}
+            or max_over_time(
+              max by (asset_id) (
+                lubmon_asset_last_reading_timestamp_seconds{job="lubmon"}
+              )[1d:5m]
+            )
           )
           > 1800
         labels:
