@@ -17,8 +17,14 @@ x-lubmon: &lubmon
   depends_on:
     postgres:
       condition: service_healthy
+  # docker stop sends SIGTERM and, after the grace period, SIGKILL: longer than uvicorn's graceful
+  # shutdown (timeout_graceful_shutdown in service/cli/serve.py, 10 s) and the workers' exit after it.
+  stop_grace_period: 20s
   environment:
-    LUBMON_DATABASE_URL: postgresql+psycopg://lubmon:${LUBMON_DB_PASSWORD:-lubmon-local-only}@postgres:5432/lubmon
+    # The password on its own, not inside the URL: lubmon sets it into the URL itself, so it may hold
+    # any character ('@', '/', ':', '%') with no URL encoding, exactly as PostgreSQL gets it below.
+    LUBMON_DATABASE_URL: postgresql+psycopg://lubmon@postgres:5432/lubmon
+    LUBMON_DATABASE_PASSWORD: ${LUBMON_DB_PASSWORD:-lubmon-local-only}
     LUBMON_HOST: 0.0.0.0
     LUBMON_PORT: "8000"
     LUBMON_WORKERS: ${LUBMON_WORKERS:-2}

@@ -22,8 +22,8 @@ from service.api import metrics as metrics_api
 from service.api.lane import VibrationLane
 from service.calibrations import ensure_builtin
 from service.db import repositories
-from service.db.engine import describe_url, engine_from_settings, read_only
-from service.db.migrate import head_revisions, migration_status
+from service.db.engine import describe_url, engine_from_settings
+from service.db.migrate import engine_status, head_revisions
 from service.db.session import SessionFactories, session_factories
 from service.errors import install_error_handlers, is_database_unavailable
 from service.metrics import Metrics
@@ -50,8 +50,7 @@ DESCRIPTION = (
 def database_report(engine: Engine, heads: tuple[str, ...]) -> str:
     """One phrase saying where the database stands, for the start-up log line; never raises for an outage."""
     try:
-        with read_only(engine).connect() as connection:
-            return migration_status(connection, heads=heads).describe()
+        return engine_status(engine, heads=heads).describe()
     except Exception as exc:
         if not is_database_unavailable(exc):
             raise

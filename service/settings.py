@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import ipaddress
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import Field, ValidationInfo, field_validator
+from pydantic import Field, SecretStr, ValidationInfo, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import ArgumentError
@@ -38,13 +38,30 @@ class Settings(BaseSettings):
     friends); unknown keywords are an error.
     """
 
+    # hide_input_in_errors: a ValidationError's text (a worker's traceback) would otherwise show the
+    # values given, passwords in a database URL among them.
     model_config = SettingsConfigDict(
-        env_prefix=ENV_PREFIX, extra="forbid", validate_default=True, frozen=True
+        env_prefix=ENV_PREFIX, extra="forbid", validate_default=True, frozen=True, hide_input_in_errors=True
     )
 
     data_dir: Path = Field(
         default=Path("var"),
         description="Directory for lubmon's files; the default SQLite database lives here.",
+    )
+    # The two password settings come before database_url, whose validator applies them.
+    database_password: SecretStr | None = Field(
+        default=None,
+        description=(
+            "Password of the PostgreSQL user, given as it is (no URL encoding): lubmon puts it into the "
+            "database URL itself. For a URL without a password; empty means none."
+        ),
+    )
+    database_password_file: Path | None = Field(
+        default=None,
+        description=(
+            "A file holding the PostgreSQL password (a trailing newline is dropped), such as a Docker "
+            "secret; instead of database_password."
+        ),
     )
     database_url: str = Field(
         default="",
@@ -156,14 +173,57 @@ class Settings(BaseSettings):
     def _strip_host(cls, value: str) -> str:
         return value.strip().strip("[]")
 
+    @field_validator("feature_processes", mode="before")
+    @classmethod
+    def _auto_or_a_count(cls, value: object) -> object:
+        # One message for both members of the union, instead of one per member ('constrained-int', ...).
+        text = value.strip().lower() if isinstance(value, str) else value
+        if text == "auto":
+            return "auto"
+        count: int | None = None
+        if isinstance(text, int) and not isinstance(text, bool):
+            count = text
+        elif isinstance(text, str) and text.lstrip("+-").isdigit():
+            count = int(text)
+        if count is None or not 0 <= count <= 64:
+            raise ValueError(f"must be 'auto' or a whole number from 0 to 64, not {value!r}")
+        return count
+
+    @field_validator("database_password")
+    @classmethod
+    def _empty_password_is_none(cls, value: SecretStr | None) -> SecretStr | None:
+        return value if value is not None and value.get_secret_value() else None
+
+    @field_validator("database_password_file")
+    @classmethod
+    def _readable_password_file(cls, value: Path | None, info: ValidationInfo) -> Path | None:
+        if value is None:
+            return None
+        if info.data.get("database_password") is not None:
+            raise ValueError(
+                f"give the password in {ENV_PREFIX}DATABASE_PASSWORD or {ENV_PREFIX}DATABASE_PASSWORD_FILE, "
+                "not both"
+            )
+        read_password_file(value)  # the error here names this setting; database_url reads it again
+        return value
+
     @field_validator("database_url")
     @classmethod
     def _resolve_database_url(cls, value: str, info: ValidationInfo) -> str:
-        # data_dir is declared first, so it is validated (or has failed) by now.
+        # data_dir and the password settings are declared first, so they are validated (or have failed).
         data_dir = info.data.get("data_dir")
         if data_dir is None:
             raise ValueError("cannot resolve database_url without a valid data_dir")
-        return normalise_database_url(value, data_dir=data_dir)
+        url = normalise_database_url(value, data_dir=data_dir)
+        secret: SecretStr | None = info.data.get("database_password")
+        password_file: Path | None = info.data.get("database_password_file")
+        if secret is not None:
+            return with_password(url, secret.get_secret_value(), source=f"{ENV_PREFIX}DATABASE_PASSWORD")
+        if password_file is not None:
+            return with_password(
+                url, read_password_file(password_file), source=f"{ENV_PREFIX}DATABASE_PASSWORD_FILE"
+            )
+        return url
 
     @property
     def is_sqlite(self) -> bool:
@@ -218,6 +278,36 @@ def normalise_database_url(url: str, *, data_dir: Path) -> str:
     if driver != "psycopg":
         raise ValueError(f"database_url: use postgresql+psycopg:// (psycopg 3), not the {driver!r} driver")
     return parsed.render_as_string(hide_password=False)
+
+
+def read_password_file(path: Path) -> str:
+    """The password in ``path``, without the trailing newline most editors and ``echo`` add."""
+    try:
+        password = path.expanduser().read_text(encoding="utf-8").rstrip("\r\n")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"cannot read {path}: {getattr(exc, 'strerror', None) or exc}") from None
+    if not password:
+        raise ValueError(f"{path} is empty")
+    return password
+
+
+def with_password(url: str, password: str, *, source: str) -> str:
+    """The PostgreSQL ``url`` with ``password`` set, encoded as the URL needs it.
+
+    SQLAlchemy URL-decodes the password part of a URL string, so a password with ``@``, ``/``, ``:`` or
+    ``%`` cannot be pasted into one; :meth:`sqlalchemy.engine.URL.set` takes it as it is and
+    :meth:`~sqlalchemy.engine.URL.render_as_string` encodes it, so that ``make_url`` gives it back
+    exactly. A URL that already holds the same password is accepted (``lubmon serve`` hands its
+    workers the full URL), another password is refused. Messages never include the password.
+    """
+    parsed = make_url(url)
+    if parsed.get_backend_name() != "postgresql":
+        raise ValueError(f"database_url: {source} is for PostgreSQL; a SQLite database takes no password")
+    if parsed.password is not None and parsed.password != password:
+        raise ValueError(
+            f"database_url holds a password and {source} gives another; give the password in one place"
+        )
+    return parsed.set(password=password).render_as_string(hide_password=False)
 
 
 def available_cpus(
@@ -300,6 +390,39 @@ def feature_processes_of(settings: Settings, cpus: float | None = None) -> int:
         return settings.feature_processes
     cpus = available_cpus() if cpus is None else cpus
     return 1 if cpus >= 2 * settings.workers else 0
+
+
+OTHER_VARIABLES: frozenset[str] = frozenset(
+    {
+        ENV_PREFIX + "API_KEY_FILES",  # deploy/entrypoint.sh
+        ENV_PREFIX + "MIGRATE",  # deploy/entrypoint.sh
+        ENV_PREFIX + "DB_PASSWORD",  # docker-compose.yml, on the host that runs docker compose
+        ENV_PREFIX + "KEY",  # the user guide's examples: a client's API key
+        ENV_PREFIX + "TEST_POSTGRES_URL",  # the test suite and the benchmarks
+    }
+)
+"""``LUBMON_`` variables that are not settings but are read by lubmon's scripts, tests or examples."""
+
+
+def unknown_variables(environ: Mapping[str, str] | None = None) -> list[str]:
+    """One warning per ``LUBMON_`` variable in ``environ`` (default ``os.environ``) that lubmon does not
+    read, with the closest setting's name when one is close: a misspelt setting is otherwise ignored in
+    silence. Names are compared without regard to case, as the settings are read."""
+    import difflib
+
+    environ = os.environ if environ is None else environ
+    fields = [name.upper() for name in Settings.model_fields]
+    known = {*(ENV_PREFIX + field for field in fields), *OTHER_VARIABLES}
+    warnings = []
+    for name in sorted(environ):
+        upper = name.upper()
+        if not upper.startswith(ENV_PREFIX) or upper in known:
+            continue
+        # Compared without the prefix, which every name shares and which would make any two look alike.
+        close = difflib.get_close_matches(upper.removeprefix(ENV_PREFIX), fields, n=1, cutoff=0.7)
+        hint = f" (did you mean {ENV_PREFIX}{close[0]}?)" if close else ""
+        warnings.append(f"{name} is not a lubmon setting and is ignored{hint}")
+    return warnings
 
 
 def is_loopback_host(host: str) -> bool:

@@ -11,8 +11,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request
 
-from service.db.engine import read_only
-from service.db.migrate import migration_status
+from service.db.migrate import engine_status
 from service.dependencies import EngineDep, HeadRevisionsDep
 from service.errors import (
     DATABASE_NOT_MIGRATED,
@@ -39,8 +38,7 @@ def healthz() -> Liveness:
 )
 def readyz(request: Request, engine: EngineDep, heads: HeadRevisionsDep) -> Readiness:
     try:
-        with read_only(engine).connect() as connection:
-            status = migration_status(connection, heads=heads)
+        status = engine_status(engine, heads=heads)
     except Exception as exc:
         if not is_database_unavailable(exc):
             raise

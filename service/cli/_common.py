@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from service.settings import ENV_PREFIX, Settings
+from service.settings import ENV_PREFIX, Settings, unknown_variables
 
 
 def load_settings(**overrides: Any) -> Settings | None:
@@ -13,19 +13,27 @@ def load_settings(**overrides: Any) -> Settings | None:
 
     Each keyword is the field of a command-line option (``port`` for ``--port``). Prints what is wrong
     and returns None when the configuration does not validate; a message names the option when the
-    value came from the command line, else the ``LUBMON_`` variable.
+    value came from the command line, else the ``LUBMON_`` variable. ``LUBMON_`` variables that are no
+    setting get a warning on stderr (:func:`service.settings.unknown_variables`), and are ignored.
     """
     from pydantic import ValidationError
 
+    for warning in unknown_variables():
+        print(f"lubmon: warning: {warning}", file=sys.stderr)
     given = {key: value for key, value in overrides.items() if value is not None}
     try:
         return Settings(**given)
     except ValidationError as exc:
         print("lubmon: invalid configuration:", file=sys.stderr)
+        printed = set()
         for error in exc.errors():
-            field = ".".join(str(part) for part in error["loc"]) or "settings"
+            # The setting is the first part of the location; further parts name the members of a union
+            # ('constrained-int'), which mean nothing to whoever set the variable.
+            field = str(error["loc"][0]) if error["loc"] else "settings"
             name = "--" + field.replace("_", "-") if field in given else ENV_PREFIX + field.upper()
             # A validator's ValueError arrives as "Value error, <field>: <why>"; the name says the rest.
             message = error["msg"].removeprefix("Value error, ").removeprefix(f"{field}: ")
-            print(f"  {name}: {message}", file=sys.stderr)
+            if (name, message) not in printed:
+                printed.add((name, message))
+                print(f"  {name}: {message}", file=sys.stderr)
         return None

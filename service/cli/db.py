@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 from service.cli._options import add_database_url_option
@@ -58,11 +59,13 @@ def run(args: argparse.Namespace) -> int:
     url = settings.database_url
     where = describe_url(url)
     try:
-        before = migrate.status(url) if args.db_command in ("upgrade", "downgrade") else None
+        # Where the database stood once this process held the migration lock: read before the lock, it
+        # would be stale whenever another process migrated while this one waited.
+        before = None
         if args.db_command == "upgrade":
-            migrate.upgrade(url, args.revision)
+            before = migrate.upgrade(url, args.revision)
         elif args.db_command == "downgrade":
-            migrate.downgrade(url, args.revision)
+            before = migrate.downgrade(url, args.revision)
         status = migrate.status(url)
         if before is not None and before.current != status.current:
             was = ", ".join(before.current) or "empty"
@@ -85,6 +88,11 @@ def run(args: argparse.Namespace) -> int:
         )
         return 2
     except CommandError as exc:  # a target Alembic refuses, such as a relative step beyond the history
+        with contextlib.suppress(SQLAlchemyError):
+            # Alembic cannot start from a revision it has no script for; say what that means instead.
+            if (ahead := migrate.status(url)).ahead:
+                print(f"lubmon db: {where} is {ahead.describe()}", file=sys.stderr)
+                return 2
         first_line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"lubmon db: {first_line} ('lubmon db current' shows the database's revision)", file=sys.stderr)
         return 2

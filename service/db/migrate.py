@@ -32,10 +32,10 @@ from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
 from alembic.util import CommandError
 from sqlalchemy import text
-from sqlalchemy.engine import Connection, make_url
+from sqlalchemy.engine import Connection, Engine, make_url
 from sqlalchemy.exc import SQLAlchemyError
 
-from service.db.engine import create_engine, describe_url
+from service.db.engine import create_engine, describe_url, read_only
 from service.db.tables import Base
 
 MIGRATION_LOCK_KEY: Final = 0x6C75626D6F6E4442
@@ -84,11 +84,18 @@ class MigrationStatus:
 
     current: tuple[str, ...]
     heads: tuple[str, ...]
+    unknown: tuple[str, ...] = ()
+    """Revisions of ``current`` that this lubmon's scripts do not have: a newer lubmon migrated it."""
 
     @property
     def at_head(self) -> bool:
         """True when the database has every migration applied."""
         return bool(self.heads) and set(self.current) == set(self.heads)
+
+    @property
+    def ahead(self) -> bool:
+        """True when the database is at a revision this lubmon does not know (a newer lubmon's)."""
+        return bool(self.unknown)
 
     def describe(self) -> str:
         """A one-line explanation for logs and problem responses."""
@@ -96,12 +103,45 @@ class MigrationStatus:
         heads = ", ".join(self.heads)
         if self.at_head:
             return f"at head {heads}"
+        if self.ahead:
+            # 'lubmon db upgrade' cannot help: this lubmon has no script for the database's revision.
+            newer = ", ".join(self.unknown)
+            return (
+                f"at {current}, a newer revision than this lubmon knows (its head is {heads}): upgrade "
+                f"lubmon to a version that knows {newer}, or downgrade the database to {heads} with that "
+                f"newer version ('lubmon db downgrade {heads}')"
+            )
         return f"at {current}, head is {heads}; run 'lubmon db upgrade'"
+
+
+def status_of(current: tuple[str, ...], heads: tuple[str, ...]) -> MigrationStatus:
+    """The status of a database at ``current``; the scripts are read only when it is not at ``heads``."""
+    if not current or set(current) == set(heads):
+        return MigrationStatus(current=current, heads=heads)
+    known = set(revision_ids())
+    return MigrationStatus(
+        current=current, heads=heads, unknown=tuple(rev for rev in current if rev not in known)
+    )
 
 
 def migration_status(connection: Connection, *, heads: tuple[str, ...] | None = None) -> MigrationStatus:
     """The status of the database behind ``connection``; ``heads`` saves re-reading the scripts."""
-    return MigrationStatus(current=current_revisions(connection), heads=heads or head_revisions())
+    return status_of(current_revisions(connection), heads or head_revisions())
+
+
+def engine_status(engine: Engine, *, heads: tuple[str, ...] | None = None) -> MigrationStatus:
+    """The status of the database behind ``engine``, read on a read-only connection (for /readyz and
+    the start-up log). Raises what connecting raises when the database is unreachable.
+
+    A SQLite file in a directory that does not exist yet is a database that was never migrated, as
+    :func:`status` reports it: ``lubmon db upgrade`` creates the directory. (Connecting would fail with
+    "unable to open database file", which would read as an outage that waiting could end.)
+    """
+    database = engine.url.database if engine.dialect.name == "sqlite" else None
+    if database and not Path(database).parent.exists():
+        return MigrationStatus(current=(), heads=heads or head_revisions())
+    with read_only(engine).connect() as connection:
+        return migration_status(connection, heads=heads)
 
 
 @contextlib.contextmanager
@@ -186,18 +226,29 @@ def check_revision(revision: str) -> None:
         raise UnknownRevisionError(revision) from None
 
 
-def upgrade(database_url: str, revision: str = "head") -> None:
-    """Apply migrations up to ``revision`` (default: all of them), holding :func:`migration_lock`."""
+def upgrade(database_url: str, revision: str = "head") -> MigrationStatus:
+    """Apply migrations up to ``revision`` (default: all of them), holding :func:`migration_lock`.
+
+    Returns the status the database had when this process got the lock, which is where its own work
+    began: a process that waited while another one migrated finds the work done, and says nothing moved.
+    """
     check_revision(revision)
     with migration_lock(database_url):
+        before = status(database_url)
         command.upgrade(alembic_config(database_url), revision)
+    return before
 
 
-def downgrade(database_url: str, revision: str) -> None:
-    """Revert migrations down to ``revision`` (``base`` removes every lubmon table), holding the lock."""
+def downgrade(database_url: str, revision: str) -> MigrationStatus:
+    """Revert migrations down to ``revision`` (``base`` removes every lubmon table), holding the lock.
+
+    Returns the status the database had when this process got the lock, as :func:`upgrade` does.
+    """
     check_revision(revision)
     with migration_lock(database_url):
+        before = status(database_url)
         command.downgrade(alembic_config(database_url), revision)
+    return before
 
 
 def status(database_url: str) -> MigrationStatus:

@@ -6,7 +6,9 @@ merge keys, ``${VAR:-default}`` interpolation) and check what a ``docker compose
 
 from __future__ import annotations
 
+import ast
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
@@ -15,24 +17,36 @@ import pytest
 import yaml
 from sqlalchemy.engine import make_url
 
+from service.settings import Settings
+
 REPO = Path(__file__).resolve().parents[2]
 DEPLOY = REPO / "deploy"
 SERVICES = {"postgres", "lubmon-1", "lubmon-2", "prometheus", "alertmanager", "webhook", "grafana"}
 REPLICAS = ("lubmon-1", "lubmon-2")
 KEY = re.compile(r"^lbm_[0-9a-f]{12}_[A-Za-z0-9_-]{43}$")
-INTERPOLATION = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?::?-([^}]*))?\}")
+INTERPOLATION = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?:(:?)-([^}]*))?\}")
 
 
-def interpolate(value: str) -> str:
-    """A Compose value with every ``${VAR:-default}`` replaced by its default (an empty environment)."""
-    return INTERPOLATION.sub(lambda match: match.group(2) or "", value)
+def interpolate(value: str, host: Mapping[str, str] | None = None) -> str:
+    """A Compose value with every ``${VAR:-default}`` (or ``${VAR-default}``) replaced, as Compose does, by
+    VAR of the ``host`` environment (default: an empty one) or else its default. The substituted text is
+    taken literally: Compose does not interpolate it again."""
+    host = host or {}
+
+    def substitute(match: re.Match[str]) -> str:
+        name, colon, default = match.group(1), match.group(2), match.group(3) or ""
+        if name in host and (host[name] or not colon):
+            return host[name]
+        return default
+
+    return INTERPOLATION.sub(substitute, value)
 
 
-def environment(service: dict[str, Any]) -> dict[str, str]:
+def environment(service: dict[str, Any], host: Mapping[str, str] | None = None) -> dict[str, str]:
     env = service.get("environment", {})
     if isinstance(env, list):
         env = dict(item.split("=", 1) for item in env)
-    return {key: interpolate(str(value)) for key, value in env.items()}
+    return {key: interpolate(str(value), host) for key, value in env.items()}
 
 
 def mounts(service: dict[str, Any]) -> dict[str, str]:
@@ -73,7 +87,7 @@ def test_the_replicas_are_one_image_behind_one_database(compose: dict[str, Any])
     for name in REPLICAS:
         replica = services[name]
         assert replica["depends_on"] == {"postgres": {"condition": "service_healthy"}}
-        url = make_url(environment(replica)["LUBMON_DATABASE_URL"])
+        url = make_url(lubmon_settings(environment(replica)).database_url)
         assert url.drivername == "postgresql+psycopg"
         assert url.host == "postgres"
         assert (url.username, url.password, url.database) == (
@@ -86,6 +100,70 @@ def test_the_replicas_are_one_image_behind_one_database(compose: dict[str, Any])
     host_ports = [services[name]["ports"][0] for name in REPLICAS]
     assert len(set(host_ports)) == 2
     assert all(port.startswith("127.0.0.1:") and port.endswith(":8000") for port in host_ports)
+
+
+def lubmon_settings(env: Mapping[str, str]) -> Settings:
+    """The settings lubmon builds from a replica's environment (its LUBMON_ variables alone)."""
+    lubmon = {key[len("LUBMON_") :].lower(): value for key, value in env.items() if key.startswith("LUBMON_")}
+    known = {key: value for key, value in lubmon.items() if key in Settings.model_fields}
+    return Settings(**known)
+
+
+# Every character a URL gives a meaning to, a space, and what a shell or a .env file could mangle.
+AWKWARD_PASSWORDS = [
+    "p@ss",
+    "p%40ss",
+    "a/b:c@d%e",
+    "with space#and?query&more=1",
+    "$dollar\\back`tick'quote\"",
+]
+
+
+@pytest.mark.parametrize("password", AWKWARD_PASSWORDS)
+def test_any_database_password_reaches_postgres_and_lubmon_unchanged(
+    compose: dict[str, Any], password: str
+) -> None:
+    """LUBMON_DB_PASSWORD goes to PostgreSQL (POSTGRES_PASSWORD) and to lubmon as it is: lubmon's URL
+    carries exactly that password, with no URL encoding asked of the operator (found by a review: in the
+    URL, 'p%40ss' reached PostgreSQL as 'p%40ss' but lubmon sent 'p@ss', and 'p@ss' broke the URL)."""
+    host = {"LUBMON_DB_PASSWORD": password}
+    postgres = environment(compose["services"]["postgres"], host)
+    assert postgres["POSTGRES_PASSWORD"] == password
+    for name in REPLICAS:
+        env = environment(compose["services"][name], host)
+        assert password not in env["LUBMON_DATABASE_URL"]  # never pasted into a URL
+        url = make_url(lubmon_settings(env).database_url)
+        assert url.password == password
+        assert (url.username, url.host, url.port, url.database) == ("lubmon", "postgres", 5432, "lubmon")
+
+
+def test_the_lubmon_services_outlast_uvicorns_graceful_shutdown(compose: dict[str, Any]) -> None:
+    """docker stop waits stop_grace_period (default 10 s) before SIGKILL; uvicorn lets in-flight requests
+    finish for timeout_graceful_shutdown, and the workers then still have to exit (a review measured
+    12.3 s for a SIGTERM during a slow request), so the grace period must exceed it with room to spare."""
+    serve = ast.parse((REPO / "service" / "cli" / "serve.py").read_text())
+    (graceful,) = [
+        node.value
+        for node in ast.walk(serve)
+        if isinstance(node, ast.keyword) and node.arg == "timeout_graceful_shutdown"
+    ]
+    assert isinstance(graceful, ast.Constant)
+    graceful_s = float(graceful.value)
+    for name in REPLICAS:
+        grace_s = compose_duration_s(compose["services"][name]["stop_grace_period"])
+        assert grace_s >= graceful_s + 5, f"{name}: stop_grace_period {grace_s} s, graceful {graceful_s} s"
+
+
+def compose_duration_s(value: str) -> float:
+    """A Compose duration such as ``20s``, ``1m30s`` or ``1.5s`` in seconds."""
+    parts = re.findall(r"(\d+(?:\.\d+)?)(ms|us|h|m|s)", value)
+    assert "".join(number + unit for number, unit in parts) == value, value
+    scale = {"h": 3600.0, "m": 60.0, "s": 1.0, "ms": 1e-3, "us": 1e-6}
+    return sum(float(number) * scale[unit] for number, unit in parts)
+
+
+def test_compose_durations_are_read_as_compose_reads_them() -> None:
+    assert [compose_duration_s(text) for text in ("20s", "1m30s", "1.5s", "500ms")] == [20, 90, 1.5, 0.5]
 
 
 def test_each_replica_has_its_own_multiprocess_metrics_directory(compose: dict[str, Any]) -> None:
@@ -220,3 +298,43 @@ def test_grafana_is_provisioned_with_prometheus_and_the_dashboard(
         assert panel["datasource"]["uid"] == source["uid"]
         for target in panel["targets"]:
             assert target["datasource"]["uid"] == source["uid"]
+
+
+@pytest.mark.postgres
+def test_lubmon_connects_to_postgresql_with_an_awkward_password(
+    compose: dict[str, Any], postgres_server: Any
+) -> None:
+    """A real connection as a role whose password holds '@', '/', ':' and '%', configured the way the
+    compose file configures a replica (only the server's address, user and database differ). The test
+    server trusts local connections and checks no password, so the password the driver hands to libpq
+    (``info.password``) is compared instead: it is exactly the role's."""
+    from psycopg import sql
+
+    from service.db.engine import create_engine
+
+    password = "p@ss/w:rd%40 x"
+    role = f"{postgres_server.prefix}user"
+    database_url = make_url(postgres_server.create_database())
+    with postgres_server._admin() as admin:
+        admin.execute(
+            sql.SQL("CREATE ROLE {} LOGIN PASSWORD {}").format(sql.Identifier(role), sql.Literal(password))
+        )
+    try:
+        env = environment(compose["services"]["lubmon-1"], {"LUBMON_DB_PASSWORD": password})
+        compose_url = make_url(env["LUBMON_DATABASE_URL"])
+        env["LUBMON_DATABASE_URL"] = compose_url.set(
+            host=database_url.host, port=database_url.port, username=role, database=database_url.database
+        ).render_as_string(hide_password=False)
+        settings = lubmon_settings(env)
+        assert make_url(settings.database_url).password == password
+        engine = create_engine(settings.database_url)
+        try:
+            with engine.connect() as connection:
+                assert connection.exec_driver_sql("SELECT current_user").scalar() == role
+                info = connection.connection.dbapi_connection.info  # type: ignore[union-attr]
+                assert info.password == password
+        finally:
+            engine.dispose()
+    finally:
+        with postgres_server._admin() as admin:
+            admin.execute(sql.SQL("DROP ROLE IF EXISTS {}").format(sql.Identifier(role)))

@@ -120,6 +120,10 @@ def test_two_upgrades_released_at_the_same_instant_migrate_once(
         assert migrate.status(database_url).current == ()
     outcomes = [upgrade.finish() for upgrade in processes]
     assert [code for code, _, _ in outcomes] == [0, 0], outcomes
+    # Only the one that migrated says so; the other found the work done once it had the lock (a review
+    # found both saying "migrated from empty to ...": the second had read the revision before waiting).
+    migrated = [out for _, out, _ in outcomes if "migrated from empty to" in out]
+    assert len(migrated) == 1, outcomes
     for _, _, stderr in outcomes:
         assert "already exists" not in stderr
         assert "duplicate" not in stderr.lower()

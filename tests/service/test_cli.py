@@ -274,3 +274,57 @@ def test_version_is_the_installed_packages(capsys: pytest.CaptureFixture[str]) -
         main(["--version"])
     assert exit_info.value.code == 0
     assert capsys.readouterr().out == f"lubmon {version('lubmon')}\n"
+
+
+@pytest.mark.timeout(30)  # serve would start serving and block here if the settings validated
+def test_feature_processes_out_of_range_is_one_message_under_its_variable(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Found by a review: the union's members were reported as LUBMON_FEATURE_PROCESSES.CONSTRAINED-INT
+    and LUBMON_FEATURE_PROCESSES.LITERAL['AUTO']."""
+    monkeypatch.setenv("LUBMON_FEATURE_PROCESSES", "-1")
+    monkeypatch.setenv("LUBMON_PORT", "99999")  # serve stops at the settings whatever else is right
+    assert main(["serve"]) == 2
+    assert capsys.readouterr().err == (
+        "lubmon: invalid configuration:\n"
+        "  LUBMON_PORT: Input should be less than or equal to 65535\n"
+        "  LUBMON_FEATURE_PROCESSES: must be 'auto' or a whole number from 0 to 64, not '-1'\n"
+    )
+
+
+def test_an_unknown_lubmon_variable_is_warned_about_and_ignored(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("LUBMON_WORKER", "4")
+    monkeypatch.setenv("LUBMON_BOGUS", "1")
+    assert main(["db", "current"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == (
+        "lubmon: warning: LUBMON_BOGUS is not a lubmon setting and is ignored\n"
+        "lubmon: warning: LUBMON_WORKER is not a lubmon setting and is ignored "
+        "(did you mean LUBMON_WORKERS?)\n"
+    )
+    assert "at no revision" in captured.out
+
+
+def test_db_upgrade_of_a_schema_newer_than_this_lubmon_says_what_to_do(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import sqlite3
+
+    assert main(["db", "upgrade"]) == 0
+    with sqlite3.connect(tmp_path / "data" / "lubmon.db") as connection:
+        connection.execute("UPDATE alembic_version SET version_num = '0099'")
+    connection.close()
+    capsys.readouterr()
+    head = migrate.head_revisions()[0]
+    newer = (
+        f"at 0099, a newer revision than this lubmon knows (its head is {head}): upgrade lubmon to a "
+        f"version that knows 0099, or downgrade the database to {head} with that newer version "
+        f"('lubmon db downgrade {head}')"
+    )
+    url = f"sqlite:///{tmp_path / 'data' / 'lubmon.db'}"
+    assert main(["db", "upgrade"]) == 2
+    assert capsys.readouterr().err == f"lubmon db: {url} is {newer}\n"
+    assert main(["db", "check"]) == 1
+    assert capsys.readouterr().out == f"{url}: {newer}\n"

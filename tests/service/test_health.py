@@ -71,13 +71,41 @@ def test_readyz_turns_ready_once_migrated_without_restart(database_url: str, tmp
 
 
 def test_readyz_on_a_missing_sqlite_directory_then_created(tmp_path: Path) -> None:
+    """A fresh install's data directory does not exist until 'lubmon db upgrade' makes it: the database
+    is not migrated yet, as docs/operations.md says, rather than unreachable (which waiting would end)."""
     path = tmp_path / "not-yet" / "lubmon.db"
     app = create_app(Settings(database_url=f"sqlite:///{path}", data_dir=tmp_path))
     with TestClient(app) as client:
-        detail = assert_unready(client.get("/readyz"), "database-unavailable")
-        assert detail == "the database cannot be reached (OperationalError)"
+        detail = assert_unready(client.get("/readyz"), "database-not-migrated")
+        assert detail.endswith("run 'lubmon db upgrade'")
+        assert not path.parent.exists()  # asking created nothing
         migrate.upgrade(f"sqlite:///{path}")  # creates the directory and the schema
         assert client.get("/readyz").status_code == 200
+
+
+def test_readyz_on_a_schema_newer_than_this_lubmon(
+    migrated_sqlite_url: str, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """'lubmon db upgrade' cannot help with a revision this lubmon has no script for: say what can."""
+    engine = sa.create_engine(migrated_sqlite_url)
+    with engine.begin() as connection:
+        connection.execute(sa.text("UPDATE alembic_version SET version_num = '0099'"))
+    engine.dispose()
+    head = migrate.head_revisions()[0]
+    expected = (
+        f"at 0099, a newer revision than this lubmon knows (its head is {head}): upgrade lubmon to a "
+        f"version that knows 0099, or downgrade the database to {head} with that newer version "
+        f"('lubmon db downgrade {head}')"
+    )
+    app = create_app(Settings(database_url=migrated_sqlite_url, data_dir=tmp_path))
+    with caplog.at_level("INFO", logger="lubmon.app"), TestClient(app) as client:
+        detail = assert_unready(client.get("/readyz"), "database-not-migrated")
+    assert detail == f"the database is {expected}"
+    assert "run 'lubmon db upgrade'" not in detail
+    (started,) = [
+        record.getMessage() for record in caplog.records if "started version" in record.getMessage()
+    ]
+    assert started.endswith(f"schema: {expected}")
 
 
 def add_count_route(app: FastAPI) -> None:

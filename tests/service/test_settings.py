@@ -6,7 +6,9 @@ from pathlib import Path
 
 import pytest
 from pydantic import ValidationError
+from sqlalchemy.engine import make_url
 
+from service.db.engine import describe_url
 from service.settings import (
     MIB,
     Settings,
@@ -16,6 +18,7 @@ from service.settings import (
     feature_processes_of,
     is_loopback_host,
     normalise_database_url,
+    unknown_variables,
 )
 
 
@@ -243,3 +246,96 @@ def test_available_cpus_takes_the_affinity_capped_by_the_tightest_cgroup_quota(t
     # 1.5 CPUs are not enough for a worker and a feature process each
     assert feature_processes_of(Settings(workers=1), cpus=1.5) == 0
     assert feature_processes_of(Settings(workers=1), cpus=2.0) == 1
+
+
+AWKWARD_PASSWORD = "p@ss/w:rd%40 #?&x"
+
+
+def test_the_database_password_is_set_into_the_url_exactly(monkeypatch: pytest.MonkeyPatch) -> None:
+    """LUBMON_DATABASE_PASSWORD is taken as it is, whatever its characters; make_url gives it back."""
+    monkeypatch.setenv("LUBMON_DATABASE_URL", "postgresql://lubmon@db:5432/lubmon")
+    monkeypatch.setenv("LUBMON_DATABASE_PASSWORD", AWKWARD_PASSWORD)
+    settings = Settings()
+    url = make_url(settings.database_url)
+    assert (url.username, url.password, url.host, url.port, url.database) == (
+        "lubmon",
+        AWKWARD_PASSWORD,
+        "db",
+        5432,
+        "lubmon",
+    )
+    assert AWKWARD_PASSWORD not in repr(settings.database_password)
+    assert AWKWARD_PASSWORD not in describe_url(settings.database_url)
+    # lubmon serve hands its workers the whole URL, with the password variable still set: the same.
+    monkeypatch.setenv("LUBMON_DATABASE_URL", settings.database_url)
+    assert Settings().database_url == settings.database_url
+
+
+def test_the_database_password_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    secret = tmp_path / "db_password"
+    secret.write_text(AWKWARD_PASSWORD + "\n")
+    monkeypatch.setenv("LUBMON_DATABASE_URL", "postgresql+psycopg://lubmon@db/lubmon")
+    monkeypatch.setenv("LUBMON_DATABASE_PASSWORD_FILE", str(secret))
+    assert make_url(Settings().database_url).password == AWKWARD_PASSWORD
+    monkeypatch.setenv("LUBMON_DATABASE_PASSWORD_FILE", str(tmp_path / "missing"))
+    with pytest.raises(ValidationError, match=r"database_password_file\n.*cannot read .*missing"):
+        Settings()
+    secret.write_text("\n")
+    monkeypatch.setenv("LUBMON_DATABASE_PASSWORD_FILE", str(secret))
+    with pytest.raises(ValidationError, match="is empty"):
+        Settings()
+
+
+@pytest.mark.parametrize(
+    ("environment", "message"),
+    [
+        (
+            {"LUBMON_DATABASE_PASSWORD": "a", "LUBMON_DATABASE_PASSWORD_FILE": "/dev/null"},
+            "LUBMON_DATABASE_PASSWORD or LUBMON_DATABASE_PASSWORD_FILE, not both",
+        ),
+        (
+            {"LUBMON_DATABASE_PASSWORD": "a", "LUBMON_DATABASE_URL": "postgresql://u:b@db/x"},
+            "holds a password and LUBMON_DATABASE_PASSWORD gives another",
+        ),
+        ({"LUBMON_DATABASE_PASSWORD": "a"}, "a SQLite database takes no password"),
+    ],
+)
+def test_conflicting_database_passwords_are_refused(
+    environment: dict[str, str], message: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    for name, value in environment.items():
+        monkeypatch.setenv(name, value)
+    with pytest.raises(ValidationError, match=message) as caught:
+        Settings()
+    assert "u:b@" not in str(caught.value)  # the message shows no password
+
+
+def test_an_empty_database_password_is_none(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("LUBMON_DATABASE_PASSWORD", "")
+    assert Settings().database_password is None
+
+
+def test_feature_processes_errors_are_one_message_for_the_setting(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("LUBMON_FEATURE_PROCESSES", "-1")
+    with pytest.raises(ValidationError) as caught:
+        Settings()
+    (error,) = caught.value.errors()
+    assert error["loc"] == ("feature_processes",)
+    assert "must be 'auto' or a whole number from 0 to 64, not '-1'" in error["msg"]
+    for good, value in (("AUTO", "auto"), (" 3 ", 3), ("+2", 2), ("64", 64)):
+        monkeypatch.setenv("LUBMON_FEATURE_PROCESSES", good)
+        assert Settings().feature_processes == value
+
+
+def test_unknown_lubmon_variables_are_named_with_the_closest_setting() -> None:
+    environ = {
+        "LUBMON_WORKER": "2",
+        "LUBMON_BOGUS": "1",
+        "lubmon_port": "8000",  # a setting: names are read without regard to case
+        "LUBMON_API_KEY_FILES": "x",  # the entrypoint's
+        "OTHER": "1",
+    }
+    assert unknown_variables(environ) == [
+        "LUBMON_BOGUS is not a lubmon setting and is ignored",
+        "LUBMON_WORKER is not a lubmon setting and is ignored (did you mean LUBMON_WORKERS?)",
+    ]
