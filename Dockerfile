@@ -6,7 +6,7 @@
 # docker-compose.yml runs two replicas on PostgreSQL with Prometheus, Alertmanager and Grafana;
 # docs/operations.md ("Deploying with Docker Compose") explains both.
 
-# --- build: install lubmon into a virtual environment, exactly as the README's `make run` does -------
+# --- build: install lubmon into a virtual environment as `make run` does, but not editable (no -e) ---
 FROM python:3.11-slim AS build
 ENV PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_NO_CACHE_DIR=1 PYTHONDONTWRITEBYTECODE=1
 RUN python -m venv /opt/lubmon

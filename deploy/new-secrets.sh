@@ -1,7 +1,10 @@
 #!/bin/sh
 # Writes new random lubmon API keys into deploy/secrets/ (lubmon_metrics_key, lubmon_admin_key),
-# replacing the local-try defaults. Restart the stack afterwards: the replicas install the new keys at
-# start. The old keys stay valid until you revoke them ('lubmon keys list', 'lubmon keys revoke ID').
+# replacing the local-try defaults. Then start the replicas and Prometheus on the new files
+# ('docker compose up -d --force-recreate lubmon-1 lubmon-2 prometheus'). The old
+# keys keep working until then: at start each replica's entrypoint installs the new keys with
+# 'lubmon keyfile --replace', which revokes the older keys of the same names, so from that restart on the
+# old ones stop working.
 set -eu
 dir=$(dirname "$0")/secrets
 mkdir -p "$dir"
