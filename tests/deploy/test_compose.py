@@ -6,7 +6,6 @@ merge keys, ``${VAR:-default}`` interpolation) and check what a ``docker compose
 
 from __future__ import annotations
 
-import ast
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -141,14 +140,9 @@ def test_the_lubmon_services_outlast_uvicorns_graceful_shutdown(compose: dict[st
     """docker stop waits stop_grace_period (default 10 s) before SIGKILL; uvicorn lets in-flight requests
     finish for timeout_graceful_shutdown, and the workers then still have to exit (a review measured
     12.3 s for a SIGTERM during a slow request), so the grace period must exceed it with room to spare."""
-    serve = ast.parse((REPO / "service" / "cli" / "serve.py").read_text())
-    (graceful,) = [
-        node.value
-        for node in ast.walk(serve)
-        if isinstance(node, ast.keyword) and node.arg == "timeout_graceful_shutdown"
-    ]
-    assert isinstance(graceful, ast.Constant)
-    graceful_s = float(graceful.value)
+    from service.cli.serve import GRACEFUL_SHUTDOWN_S
+
+    graceful_s = float(GRACEFUL_SHUTDOWN_S)
     for name in REPLICAS:
         grace_s = compose_duration_s(compose["services"][name]["stop_grace_period"])
         assert grace_s >= graceful_s + 5, f"{name}: stop_grace_period {grace_s} s, graceful {graceful_s} s"
