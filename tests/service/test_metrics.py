@@ -112,15 +112,7 @@ def test_exposition_names_labels_and_promtool(client: TestClient, tmp_path: Path
     assert lint.stdout.strip() == ""  # not even a warning
 
 
-ASSET_SERIES = (
-    "lubmon_asset_stage_probability",
-    "lubmon_asset_status",
-    "lubmon_asset_oil_film_thickness_meters",
-    "lubmon_asset_wear_surface_roughness_meters",
-    "lubmon_asset_contact_resonance_frequency_hertz",
-    "lubmon_asset_contact_resonance_amplitude",
-    "lubmon_asset_last_reading_timestamp_seconds",
-)
+ASSET_SERIES = tuple(sorted(name for name in EXPECTED_NAMES if name.startswith("lubmon_asset_")))
 
 
 def asset_lines(text: str, asset_id: str) -> list[str]:
