@@ -59,7 +59,8 @@
   const REFRESH_MS = 60000;
 
   // unreadable: asset id -> the ApiError its latest assessment gave (one asset's fault stays its own).
-  const state = { assets: [], latest: new Map(), unreadable: new Map(), selected: null, loading: null, pageLimit: 1000 };
+  // maintenance: asset id -> the maintenance event recorded after its latest assessment (wear stages only).
+  const state = { assets: [], latest: new Map(), unreadable: new Map(), maintenance: new Map(), selected: null, loading: null, pageLimit: 1000 };
   const $ = (id) => document.getElementById(id);
 
   class NeedKey extends Error {}
@@ -319,6 +320,12 @@
         stageCell.append(node("div", { class: "status-text", text: `the server answered ${error.status}: ${error.message}` }));
       } else if (latest && key !== "none") {
         stageCell.append(node("span", { class: "prob", text: ` ${percent(latest.probabilities[key])}` }));
+        const event = state.maintenance.get(asset.asset_id);
+        if (event) {
+          const action = ACTION_TEXT[event.details.action] || "Maintenance";
+          stageCell.append(node("div", { class: "status-text after-event", "data-event-id": event.event_id,
+            text: `${action} recorded ${ago(event.occurred_at)}, after this stage: awaiting new data` }));
+        }
       } else if (latest) {
         stageCell.append(node("div", { class: "status-text", text: STATUS_TEXT[latest.status] || latest.status }));
       }
@@ -643,6 +650,8 @@
     const assessments = items.filter((i) => i.type === "assessment");
     const events = items.filter((i) => i.type === "event");
     const laterMaintenance = await maintenanceAfter(assetId, latest, truncated ? null : events);
+    if (laterMaintenance && ["severe_wear", "normal_wear"].includes(stageKey(latest))) state.maintenance.set(assetId, laterMaintenance);
+    else state.maintenance.delete(assetId);
     if (state.loading !== token) return false; // another asset was chosen meanwhile
     const note = $("history-note");
     note.hidden = !truncated;
@@ -753,10 +762,17 @@
         state.assets = await listAssets();
         const latest = new Map();
         const unreadable = new Map();
+        const maintenance = new Map();
         await eachLimited(state.assets, 6, async (asset) => {
           try {
             const stage = await api(`/assets/${enc(asset.asset_id)}/stage`, { allowMissing: true });
-            latest.set(asset.asset_id, stage ? stage.assessment : null);
+            const assessment = stage ? stage.assessment : null;
+            latest.set(asset.asset_id, assessment);
+            // For the stages that ask for action, whether maintenance was done since (the list says so).
+            if (["severe_wear", "normal_wear"].includes(stageKey(assessment))) {
+              const event = await maintenanceAfter(asset.asset_id, assessment, null);
+              if (event) maintenance.set(asset.asset_id, event);
+            }
           } catch (error) {
             // A key problem or no answer at all concerns the whole page; an error answer, this asset.
             if (!(error instanceof ApiError)) throw error;
@@ -765,6 +781,7 @@
         });
         state.latest = latest;
         state.unreadable = unreadable;
+        state.maintenance = maintenance;
         state.selected = selectedFromHash();
         $("key-prompt").hidden = true;
         $("main").hidden = false;

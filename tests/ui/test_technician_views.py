@@ -274,6 +274,16 @@ def test_a_maintenance_event_after_the_latest_assessment_is_said(page: Any, flee
     summary = text_of(page, "asset-summary")
     assert "Severe wear" in summary  # the stage is still shown, as what the last data said
     assert "Plan maintenance now" not in summary  # ... but the page does not ask for it again
+    # The list says it too, next to the stage (it ranks as before: the stage is what the data said).
+    row = page.evaluate(
+        "(() => { const n = document.querySelector('tr[data-asset-id=\"rig-severe\"] .after-event'); "
+        "return n && {text: n.textContent, event: n.dataset.eventId}; })()"
+    )
+    assert row is not None
+    assert row["event"] == "wo-1"
+    assert row["text"].startswith("Relubrication recorded ")
+    assert row["text"].endswith("after this stage: awaiting new data")
+    assert page.evaluate("document.querySelectorAll('#asset-rows .after-event').length") == 1
     # An asset without a later event keeps its advice.
     open_asset(page, "rig-normal")
     assert page.evaluate("document.querySelector('#asset-summary .after-event')") is None
