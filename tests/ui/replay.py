@@ -17,6 +17,7 @@ import sys
 import urllib.parse
 import urllib.request
 from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +54,27 @@ def request(
 def post_json(base: str, path: str, value: Any, key: str | None = None) -> Any:
     """POST a JSON value; the decoded answer (a 2xx status)."""
     return request(base, "POST", path, body=json.dumps(value).encode(), key=key)[1]
+
+
+@dataclass(frozen=True)
+class SimulatedRun:
+    """A ``lubmon simulate --scenario paper-simulation`` run on disk: its windows and its table."""
+
+    windows: Path
+    table: Path
+    start: datetime  # the time of sample 0 (index.json's ``start``)
+
+
+def simulated_run(root: Path, seed: int) -> SimulatedRun:
+    """Simulate ``paper-simulation`` with ``seed`` into ``root`` (windows/ and run.csv)."""
+    from service.cli import main as lubmon
+
+    windows, table = root / "windows", root / "run.csv"
+    argv = ["simulate", "--scenario", "paper-simulation", "--seed", str(seed), "--out", str(table)]
+    if lubmon([*argv, "--windows", str(windows)]) != 0:
+        raise RuntimeError(f"lubmon {' '.join(argv)} failed")
+    start = datetime.fromisoformat(json.loads((windows / "index.json").read_text())["start"])
+    return SimulatedRun(windows, table, start)
 
 
 def replay_windows(

@@ -22,14 +22,12 @@ import struct
 import urllib.request
 from collections import Counter
 from collections.abc import Iterator
-from datetime import datetime, timedelta
+from datetime import timedelta
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 import pytest
-
-from service.cli import main as lubmon
 
 ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
 SEED = 7
@@ -68,16 +66,14 @@ def served(
 ) -> Iterator[dict[str, Any]]:
     """The server with five assets, and what was posted."""
     root = tmp_path_factory.mktemp("ui-e2e")
-    windows, table = root / "windows", root / "run.csv"
-    argv = ["simulate", "--scenario", "paper-simulation", "--seed", str(SEED), "--out", str(table)]
-    assert lubmon([*argv, "--windows", str(windows)]) == 0
+    run = replay.simulated_run(root, SEED)
+    windows, table, start = run.windows, run.table, run.start
     server = live_server.LiveServer(root / "server").start()
     try:
         base = server.base
         done = replay.replay_windows(
             base, "gear-7", windows, event_before=EVENT_BEFORE, name="Gearbox 7, mesh"
         )
-        start = datetime.fromisoformat(json.loads((windows / "index.json").read_text())["start"])
         with table.open(newline="") as fh:
             rows = list(csv.DictReader(fh))
         replay.post_json(base, "/v1/assets", {"asset_id": "rig-2", "name": "Rig 2", "method": "paper"})

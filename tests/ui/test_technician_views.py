@@ -30,8 +30,6 @@ from typing import Any
 
 import pytest
 
-from service.cli import main as lubmon
-
 ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
 SEED = 7
 BULK = 30  # assets without data: enough to push the detail far below the list on a narrow screen
@@ -66,13 +64,11 @@ def fleet(
     tmp_path_factory: pytest.TempPathFactory, live_server: ModuleType, replay: ModuleType
 ) -> Iterator[dict[str, Any]]:
     root = tmp_path_factory.mktemp("ui-fleet")
-    windows, table = root / "windows", root / "run.csv"
-    argv = ["simulate", "--scenario", "paper-simulation", "--seed", str(SEED), "--out", str(table)]
-    assert lubmon([*argv, "--windows", str(windows)]) == 0
+    run = replay.simulated_run(root, SEED)
+    windows, table, start = run.windows, run.table, run.start
     server = live_server.LiveServer(root / "server").start()
     try:
         base = server.base
-        start = datetime.fromisoformat(json.loads((windows / "index.json").read_text())["start"])
         with table.open(newline="") as fh:
             rows = list(csv.DictReader(fh))
 
@@ -254,6 +250,15 @@ def test_a_single_assessment_gets_distinct_time_labels(page: Any, fleet: dict[st
     page.screenshot(ARTIFACTS / "ui-one-assessment.png")
 
 
+def after_event_note(page: Any, within: str) -> dict[str, str] | None:
+    """The text and event id of the "maintenance recorded after" note inside ``within``, or None."""
+    found: dict[str, str] | None = page.evaluate(
+        f"(() => {{ const n = document.querySelector({json.dumps(within + ' .after-event')}); "
+        "return n && {text: n.textContent, event: n.dataset.eventId}; })()"
+    )
+    return found
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_a_maintenance_event_after_the_latest_assessment_is_said(page: Any, fleet: dict[str, Any]) -> None:
@@ -263,10 +268,7 @@ def test_a_maintenance_event_after_the_latest_assessment_is_said(page: Any, flee
     assert datetime.fromisoformat(latest["measured_at"]) < fleet["relubricated"]
     load(page, base + "/ui/#asset=rig-severe")
     page.wait_for(showing("rig-severe"), timeout_s=TIMEOUT_S, what="rig-severe opened")
-    note = page.evaluate(
-        "(() => { const n = document.querySelector('#asset-summary .after-event'); "
-        "return n && {text: n.textContent, event: n.dataset.eventId}; })()"
-    )
+    note = after_event_note(page, "#asset-summary")
     assert note is not None
     assert note["event"] == "wo-1"
     assert note["text"].startswith("Relubrication recorded at ")
@@ -275,10 +277,7 @@ def test_a_maintenance_event_after_the_latest_assessment_is_said(page: Any, flee
     assert "Severe wear" in summary  # the stage is still shown, as what the last data said
     assert "Plan maintenance now" not in summary  # ... but the page does not ask for it again
     # The list says it too, next to the stage (it ranks as before: the stage is what the data said).
-    row = page.evaluate(
-        "(() => { const n = document.querySelector('tr[data-asset-id=\"rig-severe\"] .after-event'); "
-        "return n && {text: n.textContent, event: n.dataset.eventId}; })()"
-    )
+    row = after_event_note(page, 'tr[data-asset-id="rig-severe"]')
     assert row is not None
     assert row["event"] == "wo-1"
     assert row["text"].startswith("Relubrication recorded ")
