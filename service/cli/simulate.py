@@ -118,12 +118,12 @@ def run_scenario(args: argparse.Namespace) -> Any:
 
     # The bar starts with the first sample, after simulate has checked the scenario, its options and
     # the seed: an invalid option gives its message alone, without an empty bar drawn before it.
-    bars: list[Any] = []
+    bar: Any = None
 
     def progress(done: int, total: int) -> None:
-        if not bars:
-            bars.append(tqdm(desc=f"simulating {args.scenario}", unit="sample", total=total, file=sys.stderr))
-        bar = bars[0]
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(desc=f"simulating {args.scenario}", unit="sample", file=sys.stderr)
         bar.total = total
         bar.n = done
         bar.refresh()
@@ -138,7 +138,7 @@ def run_scenario(args: argparse.Namespace) -> Any:
             progress=progress,
         )
     finally:
-        for bar in bars:
+        if bar is not None:
             bar.close()
 
 
