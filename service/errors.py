@@ -81,6 +81,13 @@ REQUEST_TIMEOUT = ProblemType(
     "The request body (with lubmon serve, also its line and headers) did not arrive within the "
     "configured time (LUBMON_BODY_READ_TIMEOUT_S).",
 )
+TOO_MANY_CONNECTIONS = ProblemType(
+    "too-many-connections",
+    "Too many connections",
+    503,
+    "The worker already holds LUBMON_MAX_CONNECTIONS open connections (lubmon serve), so this one was "
+    "closed before its request was read: retry after Retry-After seconds, and reuse connections.",
+)
 CONTENT_TOO_LARGE = ProblemType(
     "content-too-large",
     "Content too large",
@@ -210,6 +217,7 @@ PROBLEM_TYPES: Final[Mapping[str, ProblemType]] = {
         ASSET_EXISTS,
         VERSION_CONFLICT,
         REQUEST_HEAD_TOO_LARGE,
+        TOO_MANY_CONNECTIONS,
         UNAUTHORIZED,
         FORBIDDEN,
         CALIBRATION_NOT_FOUND,

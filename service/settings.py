@@ -87,6 +87,13 @@ class Settings(BaseSettings):
         default=30.0,
         description="Time allowed to receive a whole request body [s]; slower clients get 408.",
     )
+    max_connections: Annotated[int, Field(ge=1, le=1_000_000)] = Field(
+        default=1000,
+        description=(
+            "Most open HTTP connections per worker process (lubmon serve); one more is answered 503 "
+            "too-many-connections and closed. lubmon serve raises the open-file limit to fit it."
+        ),
+    )
     max_samples: Annotated[int, Field(ge=1)] = Field(
         default=2 * MIB,
         description="Most samples accepted in one vibration window (2 Mi float64 samples = 16 MiB).",

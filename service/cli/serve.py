@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import re
 import sys
@@ -107,6 +108,39 @@ def one_math_thread() -> None:
         os.environ.setdefault(name, "1")
 
 
+#: File descriptors a worker needs besides its connections: database connections, the feature
+#: processes' pipes, logs, the metrics files, the event loop's own (a quarter of a smaller limit).
+RESERVED_FILES = 256
+
+
+def fit_open_files(max_connections: int) -> tuple[int, str | None]:
+    """Raise this process's soft open-file limit (inherited by the workers) to fit ``max_connections``
+    plus :data:`RESERVED_FILES`, up to the hard limit; the connection cap that fits, and a warning when
+    that is less than asked.
+
+    Without it a worker out of descriptors cannot accept a connection, open the database or answer: a
+    shell's soft limit is often 1024 while its hard limit is far higher.
+    """
+    import resource
+
+    needed = max_connections + RESERVED_FILES
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if soft != resource.RLIM_INFINITY and soft < needed:
+        target = needed if hard == resource.RLIM_INFINITY else min(needed, hard)
+        try:
+            resource.setrlimit(resource.RLIMIT_NOFILE, (target, hard))
+            soft = target
+        except (ValueError, OSError):
+            pass
+    if soft == resource.RLIM_INFINITY or soft >= needed:
+        return max_connections, None
+    fitted = max(1, soft - min(RESERVED_FILES, soft // 4))
+    return fitted, (
+        f"LUBMON_MAX_CONNECTIONS={max_connections} needs {needed} open files, and the limit is {soft} "
+        f"(hard {hard}); each worker holds at most {fitted} connections (raise the limit, 'ulimit -n')"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     from service.cli._common import load_settings
     from service.security import api_keys_exist
@@ -130,6 +164,10 @@ def run(args: argparse.Namespace) -> int:
     for field in ("host", "port", "workers", "log_level", "data_dir", "database_url"):
         os.environ[ENV_PREFIX + field.upper()] = str(getattr(settings, field))
     configure_logging(settings.log_level)
+    connections, warning = fit_open_files(settings.max_connections)
+    os.environ[ENV_PREFIX + "MAX_CONNECTIONS"] = str(connections)
+    if warning is not None:
+        logging.getLogger("lubmon.serve").warning("%s", warning)
     try:
         prepare_multiprocess_metrics(settings)
     except MetricsDirectoryError as exc:

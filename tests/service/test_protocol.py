@@ -14,7 +14,12 @@ from typing import Any
 import pytest
 import uvicorn
 
-from service.protocol import MAX_HEAD_BYTES, HeadLimitedHttpToolsProtocol, head_timeout_s
+from service.protocol import (
+    MAX_HEAD_BYTES,
+    HeadLimitedHttpToolsProtocol,
+    head_timeout_s,
+    max_connections,
+)
 
 
 async def _app(scope: dict[str, Any], receive: Any, send: Any) -> None:
@@ -173,3 +178,119 @@ def test_a_request_whose_own_body_cannot_be_parsed_is_refused_at_once(port: int)
         answer = _read_to_close(sock)
     assert answer.startswith(b"HTTP/1.1 400 "), answer[:400]
     assert _problem(answer)[2]["type"] == "/problems/bad-request"
+
+
+@pytest.mark.timeout(60)
+def test_a_connection_that_sends_nothing_is_closed_after_the_head_time(
+    port: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """uvicorn's keep-alive timer starts only after a first answer and the head's time with its first
+    byte, so a connection that never sent anything was held for ever (still open 20 s after a 3 s head
+    timeout; 300 of them made a worker limited to 256 open files reset every other client). It now has
+    the head's time from when it opens, and is closed without an answer: there was no request."""
+    monkeypatch.setenv("LUBMON_BODY_READ_TIMEOUT_S", "1")
+    head_timeout_s.cache_clear()
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+            sock.settimeout(20)  # far longer than the 1 s: the assertion is that it is closed at all
+            assert sock.recv(1024) == b""
+    finally:
+        head_timeout_s.cache_clear()
+
+
+@pytest.fixture
+def three_connections(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    monkeypatch.setenv("LUBMON_MAX_CONNECTIONS", "3")
+    max_connections.cache_clear()
+    try:
+        yield
+    finally:
+        max_connections.cache_clear()
+
+
+def _get(sock: socket.socket, path: str, *, close: bool = False) -> bytes:
+    """One GET on an open connection; its answer (the tiny app's bodies are the path)."""
+    sock.sendall(
+        b"GET %s HTTP/1.1\r\nHost: 127.0.0.1\r\n%s\r\n"
+        % (path.encode(), b"Connection: close\r\n" if close else b"")
+    )
+    if close:
+        return _read_to_close(sock)
+    answer = b""
+    sock.settimeout(10)
+    while not answer.endswith(path.encode()):
+        chunk = sock.recv(65536)
+        if not chunk:
+            break
+        answer += chunk
+    return answer
+
+
+@pytest.mark.timeout(60)
+def test_a_connection_over_the_cap_is_refused_with_a_problem_while_the_others_are_served(
+    port: int, three_connections: None
+) -> None:
+    """A worker accepted as many connections as it had file descriptors, after which it could neither
+    accept nor open its database. With LUBMON_MAX_CONNECTIONS=3, a fourth connection gets 503
+    too-many-connections with Retry-After before its request is read, even when it sent the request
+    at once (the refusal lingers, reading, so that its close does not reset the answer away), while the
+    three are served; once one of them closes, a new connection is served again."""
+    held = [socket.create_connection(("127.0.0.1", port), timeout=10) for _ in range(3)]
+    try:
+        for k, sock in enumerate(held):
+            assert _get(sock, f"/held{k}").startswith(b"HTTP/1.1 200 ")
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as extra:
+            extra.sendall(b"GET /extra HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+            answer = _read_to_close(extra)
+        status, content_type, problem = _problem(answer)
+        assert (status, content_type) == (503, "application/problem+json"), answer[:400]
+        assert problem["type"] == "/problems/too-many-connections"
+        assert "LUBMON_MAX_CONNECTIONS=3" in problem["detail"]
+        assert re.fullmatch(r"[0-9a-f]{16}", problem.get("request_id", "")), problem
+        headers = _headers(answer)
+        assert (headers["retry-after"], headers["connection"]) == ("1", "close")
+        for k, sock in enumerate(held):  # still served
+            assert _get(sock, f"/again{k}").startswith(b"HTTP/1.1 200 ")
+        held.pop().close()
+        deadline = time.monotonic() + 10
+        while True:  # the server sees the close a moment later
+            with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+                answer = _get(sock, "/after", close=True)
+            if answer.startswith(b"HTTP/1.1 200 ") or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)
+        assert answer.startswith(b"HTTP/1.1 200 "), answer[:400]
+    finally:
+        for sock in held:
+            sock.close()
+
+
+def _fit_in_a_child(soft: int, hard: int, cap: int) -> tuple[int, str | None, int]:
+    """fit_open_files(cap) in a child process whose open-file limit is (soft, hard)."""
+    import resource
+    import subprocess
+    import sys
+
+    code = (
+        "import json, resource; from service.cli.serve import fit_open_files; "
+        f"resource.setrlimit(resource.RLIMIT_NOFILE, ({soft}, {hard})); "
+        f"cap, warning = fit_open_files({cap}); "
+        "print(json.dumps([cap, warning, resource.getrlimit(resource.RLIMIT_NOFILE)[0]]))"
+    )
+    if hard > resource.getrlimit(resource.RLIMIT_NOFILE)[1]:
+        pytest.skip("this process's hard open-file limit is lower than the case needs")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    fitted, warning, after = json.loads(out)
+    return fitted, warning, after
+
+
+def test_serve_raises_the_open_file_limit_to_fit_the_connections() -> None:
+    """A shell's soft limit (often 1024) is raised towards the hard one: 1000 connections need 1256
+    files; a hard limit of 300 allows 225 connections (a quarter of the limit kept for the worker's
+    own files), with a warning that names both."""
+    assert _fit_in_a_child(300, 2000, 1000) == (1000, None, 1256)
+    fitted, warning, after = _fit_in_a_child(300, 300, 1000)
+    assert (fitted, after) == (225, 300)
+    assert warning is not None
+    assert "LUBMON_MAX_CONNECTIONS=1000 needs 1256" in warning
+    assert _fit_in_a_child(4000, 4000, 1000) == (1000, None, 4000)  # never lowered

@@ -427,3 +427,35 @@ def test_serve_behind_a_proxy_prefix_names_it_in_the_api_reference_and_the_docum
     assert (status, document["servers"]) == (200, [{"url": "/plant/lubmon"}])
     assert script_status == 200
     assert "ROOT_PATH" not in log  # read as a setting, not warned about as an unknown variable
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_serve_caps_the_connections_of_a_worker(data_dir: Path, free_port: int) -> None:
+    """LUBMON_MAX_CONNECTIONS reaches the workers of lubmon serve (two here): with a cap of 2 per worker,
+    5 idle connections leave at least one refused with the 503 problem, and once they are closed the
+    service answers again."""
+    process = start(data_dir, free_port, "--workers", "2", env_extra={"LUBMON_MAX_CONNECTIONS": "2"})
+    try:
+        wait_until_serving(process, f"http://127.0.0.1:{free_port}")
+        held = [socket.create_connection(("127.0.0.1", free_port), timeout=10) for _ in range(5)]
+        answers = []
+        for sock in held:
+            sock.settimeout(1.0)  # a refused one is answered at once; a held one stays silent
+            try:
+                answers.append(sock.recv(65536))
+            except TimeoutError:
+                answers.append(b"")
+        refused = [answer for answer in answers if answer.startswith(b"HTTP/1.1 503 ")]
+        assert refused, answers
+        assert b'"type":"/problems/too-many-connections"' in refused[0]
+        assert b"retry-after: 1\r\n" in refused[0].lower()
+        for sock in held:
+            sock.close()
+        deadline = time.monotonic() + 10
+        while get(f"http://127.0.0.1:{free_port}/healthz")[0] != 200 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert get(f"http://127.0.0.1:{free_port}/healthz")[0] == 200
+    finally:
+        log = stop(process, data_dir)
+    assert "too-many-connections" in log
