@@ -42,6 +42,10 @@ x-lubmon: &lubmon
     - lubmon_admin_key
   tmpfs:
     - /tmp
+  # Each worker holds up to LUBMON_MAX_CONNECTIONS (1000) connections plus its own files; lubmon serve
+  # raises the soft limit towards the hard one as far as it needs (docs/operations.md).
+  ulimits:
+    nofile: {soft: 4096, hard: 65536}
   healthcheck:
     test: ["CMD", "python", "/usr/local/lib/lubmon/healthcheck.py", "/readyz"]
     interval: 15s

@@ -148,6 +148,19 @@ def test_the_lubmon_services_outlast_uvicorns_graceful_shutdown(compose: dict[st
         assert grace_s >= graceful_s + 5, f"{name}: stop_grace_period {grace_s} s, graceful {graceful_s} s"
 
 
+def test_the_lubmon_services_may_open_the_files_their_connections_need(compose: dict[str, Any]) -> None:
+    """lubmon serve raises its soft open-file limit to LUBMON_MAX_CONNECTIONS plus its own reserve, but
+    never past the hard limit, and a container's may be low: the compose file sets one that fits."""
+    from service.cli.serve import RESERVED_FILES
+    from service.settings import Settings
+
+    needed = int(Settings.model_fields["max_connections"].default) + RESERVED_FILES
+    for name in REPLICAS:
+        nofile = compose["services"][name]["ulimits"]["nofile"]
+        assert nofile["hard"] >= needed, f"{name}: nofile {nofile}, needs {needed}"
+        assert nofile["soft"] <= nofile["hard"]
+
+
 def compose_duration_s(value: str) -> float:
     """A Compose duration such as ``20s``, ``1m30s`` or ``1.5s`` in seconds."""
     parts = re.findall(r"(\d+(?:\.\d+)?)(ms|us|h|m|s)", value)
