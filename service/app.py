@@ -158,6 +158,8 @@ def create_app(settings: Settings, *, metrics: Metrics | None = None, vibration_
         lifespan=lifespan,
         docs_url=None,  # service.apidocs serves /docs without a CDN
         redoc_url=None,  # ReDoc would load from a CDN too
+        # Starlette's redirect named the Host header's host; service.errors redirects by path instead.
+        redirect_slashes=False,
     )
     install_error_handlers(app)
     # add_middleware wraps what is already there, so the last one added is the outermost.

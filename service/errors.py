@@ -27,7 +27,7 @@ from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import exc as sa_exc
 from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.responses import Response
+from starlette.responses import RedirectResponse, Response
 
 from models.exceptions import ModelInputError
 from service.db.group_commit import CommitOutcomeUnknownError
@@ -370,6 +370,9 @@ async def _http_exception(request: Request, exc: Exception) -> Response:
         problem = ProblemType(f"http-{exc.status_code}", phrase, exc.status_code, phrase)
     detail = exc.detail if isinstance(exc.detail, str) and exc.detail else problem.description
     if problem is NOT_FOUND and detail == "Not Found":
+        redirect = _slash_redirect(request)
+        if redirect is not None:
+            return redirect
         detail = f"no resource at {request.url.path}"
     elif problem is METHOD_NOT_ALLOWED:
         detail = f"{request.method} is not allowed on {request.url.path}"
@@ -379,6 +382,39 @@ async def _http_exception(request: Request, exc: Exception) -> Response:
                 request, problem, detail, headers={**(exc.headers or {}), "Allow": ", ".join(allowed)}
             )
     return _respond(request, problem, detail, headers=exc.headers)
+
+
+def _slash_redirect(request: Request) -> Response | None:
+    """307 to the same path with its trailing slash dropped or added, when that path has a route.
+
+    Starlette's own redirect (the app runs with ``redirect_slashes=False``) named the URL absolutely
+    from the request's Host header, so ``Host: evil.example`` got ``Location: http://evil.example/...``
+    (a cache in front could hand that to everyone). This names only the path (with the proxy prefix,
+    ``root_path``, which uvicorn puts in front of it) and the query, which the client resolves against
+    the URL it used.
+    """
+    from starlette.routing import Match
+
+    scope = request.scope
+    if scope.get("type") != "http":
+        return None
+    raw = scope.get("raw_path") or scope["path"].encode()
+    root = str(scope.get("root_path", ""))
+    route_path = scope["path"][len(root) :] if scope["path"].startswith(root) else scope["path"]
+    if route_path in ("", "/"):
+        return None
+    toggled = dict(scope)
+    if route_path.endswith("/"):
+        toggled["path"] = scope["path"].rstrip("/")
+        raw = raw.rstrip(b"/")
+    else:
+        toggled["path"] = scope["path"] + "/"
+        raw = raw + b"/"
+    if not any(route.matches(toggled)[0] is not Match.NONE for route in request.app.router.routes):
+        return None
+    query = scope.get("query_string") or b""
+    location = (raw + (b"?" + query if query else b"")).decode("latin-1")
+    return RedirectResponse(location, status_code=307)
 
 
 def _allowed_methods(request: Request) -> list[str]:

@@ -118,6 +118,33 @@ def test_unknown_route_is_404(api: TestClient) -> None:
     assert body["detail"] == "no resource at /no/such/thing"
 
 
+@pytest.mark.parametrize(
+    ("path", "location"),
+    [
+        ("/v1/assets/", "/v1/assets"),
+        ("/v1/assets/?limit=3", "/v1/assets?limit=3"),
+        ("/v1/assets/pump%207/history/", "/v1/assets/pump%207/history"),
+        ("/healthz/", "/healthz"),
+    ],
+)
+def test_a_path_with_a_stray_slash_is_redirected_by_path_not_by_the_host_header(
+    api: TestClient, path: str, location: str
+) -> None:
+    """Starlette's redirect named the URL absolutely from the Host header: 'Host: evil.example' got
+    'Location: http://evil.example/v1/assets' (which a cache in front could serve to everyone). The
+    redirect now names the path and query only; a path without a route either way is still a 404."""
+    response = api.get(path, headers={"host": "evil.example"}, follow_redirects=False)
+    assert (response.status_code, response.headers["location"]) == (307, location)
+    assert_problem(api.get("/v1/nothing/", headers={"host": "evil.example"}), 404, "not-found")
+
+
+def test_a_stray_slash_redirect_keeps_the_proxy_prefix(app_settings: Settings) -> None:
+    """Behind a proxy that serves lubmon under /lubmon (LUBMON_ROOT_PATH), the path keeps the prefix."""
+    with TestClient(create_app(app_settings), root_path="/lubmon") as client:
+        response = client.get("/lubmon/v1/assets/", follow_redirects=False)
+    assert (response.status_code, response.headers["location"]) == (307, "/lubmon/v1/assets")
+
+
 def test_wrong_method_is_405_with_allow(api: TestClient) -> None:
     response = api.delete("/healthz")
     assert_problem(response, 405, "method-not-allowed")
