@@ -112,6 +112,11 @@ class Metrics:
             ["kind", "reason"],
             registry=registry,
         )
+        self.connections_refused = Counter(
+            "lubmon_http_connections_refused_total",
+            "HTTP connections refused with 503: the worker held LUBMON_MAX_CONNECTIONS (lubmon serve).",
+            registry=registry,
+        )
         self.events = Counter(
             "lubmon_events_total",
             "Maintenance and reconfiguration events recorded, by kind.",

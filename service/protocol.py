@@ -224,6 +224,9 @@ class HeadLimitedHttpToolsProtocol(HttpToolsProtocol):
         descriptors the cap keeps free."""
         open_connections = len(self.connections)
         _refusal_log.refused(self.logger, open_connections, cap)
+        metrics = self.app_state.get("metrics")  # the lifespan's state (service.state.AppState)
+        if metrics is not None:
+            metrics.connections_refused.inc()
         detail = (
             f"this worker already holds {open_connections - 1} open connections, its limit "
             f"(LUBMON_MAX_CONNECTIONS={cap}); retry after {REFUSED_RETRY_AFTER_S} s and reuse connections"

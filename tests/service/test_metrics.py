@@ -39,6 +39,7 @@ EXPECTED_NAMES = {
     "lubmon_stage_transitions_total",
     "lubmon_reading_processing_seconds",
     "lubmon_http_request_duration_seconds",
+    "lubmon_http_connections_refused_total",
     "lubmon_asset_stage_probability",
     "lubmon_asset_status",
     "lubmon_asset_oil_film_thickness_meters",

@@ -434,14 +434,14 @@ def test_serve_behind_a_proxy_prefix_names_it_in_the_api_reference_and_the_docum
 def test_serve_caps_the_connections_of_a_worker(data_dir: Path, free_port: int) -> None:
     """LUBMON_MAX_CONNECTIONS reaches the workers of lubmon serve (two here): with a cap of 2 per worker,
     5 idle connections leave at least one refused with the 503 problem, and once they are closed the
-    service answers again."""
+    service answers again; /metrics counts the refusals of both workers."""
     process = start(data_dir, free_port, "--workers", "2", env_extra={"LUBMON_MAX_CONNECTIONS": "2"})
     try:
         wait_until_serving(process, f"http://127.0.0.1:{free_port}")
         held = [socket.create_connection(("127.0.0.1", free_port), timeout=10) for _ in range(5)]
         answers = []
         for sock in held:
-            sock.settimeout(1.0)  # a refused one is answered at once; a held one stays silent
+            sock.settimeout(3.0)  # a refused one is answered at once; a held one stays silent
             try:
                 answers.append(sock.recv(65536))
             except TimeoutError:
@@ -456,6 +456,10 @@ def test_serve_caps_the_connections_of_a_worker(data_dir: Path, free_port: int) 
         while get(f"http://127.0.0.1:{free_port}/healthz")[0] != 200 and time.monotonic() < deadline:
             time.sleep(0.2)
         assert get(f"http://127.0.0.1:{free_port}/healthz")[0] == 200
+        with urllib.request.urlopen(f"http://127.0.0.1:{free_port}/metrics", timeout=5) as response:
+            metrics = response.read().decode()
+        [counted] = re.findall(r"^lubmon_http_connections_refused_total ([0-9.e+]+)$", metrics, re.M)
+        assert float(counted) == len(refused), metrics[:300]  # both workers' counts, merged
     finally:
         log = stop(process, data_dir)
     assert "too-many-connections" in log
