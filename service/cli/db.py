@@ -126,4 +126,15 @@ def run(args: argparse.Namespace) -> int:
         return 1
     except SQLAlchemyError as exc:
         return cannot_use("db", url, exc)
+    except OSError as exc:
+        # A SQLite database whose directory or file cannot be made (a path through a regular file, a
+        # read-only or missing mount): the migration lock creates both before anything else runs.
+        if isinstance(exc, FileExistsError):  # mkdir of a directory where a file is
+            why = f"{exc.filename} exists and is not a directory"
+        elif exc.filename and exc.strerror:
+            why = f"cannot create {exc.filename}: {exc.strerror}"
+        else:
+            why = first_line(exc)
+        print(f"lubmon db: cannot use {where}: {why}", file=sys.stderr)
+        return 1
     return 0

@@ -131,6 +131,26 @@ def test_db_reports_an_unreachable_database(free_port: int, capsys: pytest.Captu
     assert "Connection refused" in err
 
 
+def test_db_says_when_the_sqlite_file_cannot_be_made(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A SQLite path through a regular file (or on a read-only or missing mount): 'upgrade' and
+    'downgrade', which create the database's directory and file under the migration lock, say so and
+    exit 1 like any database they cannot use (they ended in an OSError traceback)."""
+    (tmp_path / "afile").write_text("")
+    url = f"sqlite:///{tmp_path / 'afile' / 'lubmon.db'}"
+    for action in (["upgrade"], ["downgrade", "base"]):
+        assert main(["db", "--database-url", url, *action]) == 1
+        out, err = capsys.readouterr()
+        assert out == ""
+        assert err == f"lubmon db: cannot use {url}: {tmp_path / 'afile'} exists and is not a directory\n"
+    url = "sqlite:////proc/lubmon.db"  # /proc takes no new files, not even for root
+    assert main(["db", "--database-url", url, "upgrade"]) == 1
+    assert capsys.readouterr().err == (
+        f"lubmon db: cannot use {url}: cannot create /proc/lubmon.db: No such file or directory\n"
+    )
+
+
 def _commands() -> list[str]:
     from service.cli import build_parser
 
