@@ -79,7 +79,12 @@ def prepare_multiprocess_metrics(settings: Settings) -> Path | None:
         raise MetricsDirectoryError(
             f"{where} holds the SQLite database {database}; give the metrics their own"
         )
-    directory.mkdir(parents=True, exist_ok=True)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:  # a file where the directory should be
+        raise MetricsDirectoryError(f"{where} exists and is not a directory; {_OWN_DIRECTORY}") from None
+    except OSError as exc:
+        raise MetricsDirectoryError(f"{where} cannot be created ({exc.strerror}: {exc.filename})") from None
     files = sorted(directory.glob("*.db"))
     foreign = [f.name for f in files if not METRICS_FILE.match(f.name)]
     if foreign:

@@ -229,6 +229,41 @@ def test_a_metrics_directory_that_holds_other_files_is_refused_and_left_alone(
     assert sorted(p.name for p in metrics.iterdir()) == before  # nothing deleted
 
 
+@pytest.mark.timeout(30)  # had the refusal failed, uvicorn would start serving and block here
+def test_serve_refuses_a_metrics_directory_it_cannot_create(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """With several workers, a PROMETHEUS_MULTIPROC_DIR (or a data directory for its default) that
+    cannot be made is a configuration error, exit 2 with one line; it was an OSError traceback, exit 1."""
+    from service.cli import main
+
+    for name in list(os.environ):
+        if name.startswith("LUBMON_"):
+            monkeypatch.delenv(name)
+    # 'serve' writes its settings into the environment for the workers: recorded, so the teardown
+    # removes them again.
+    for field in ("HOST", "PORT", "WORKERS", "LOG_LEVEL", "DATA_DIR", "DATABASE_URL"):
+        monkeypatch.setenv(f"LUBMON_{field}", "")
+        monkeypatch.delenv(f"LUBMON_{field}")
+    monkeypatch.setenv("PROMETHEUS_MULTIPROC_DIR", "")
+    (tmp_path / "afile").write_text("")
+    cases = {
+        str(tmp_path / "afile"): "exists and is not a directory; give the metrics a directory of their own",
+        "/proc/lubmon-metrics": "cannot be created (No such file or directory: /proc/lubmon-metrics)",
+    }
+    for directory, why in cases.items():
+        monkeypatch.setenv("PROMETHEUS_MULTIPROC_DIR", directory)
+        assert main(["serve", "--workers", "2", "--port", "1"]) == 2
+        assert capsys.readouterr().err == f"lubmon: PROMETHEUS_MULTIPROC_DIR={directory} {why}\n"
+    monkeypatch.delenv("PROMETHEUS_MULTIPROC_DIR")
+    monkeypatch.setenv("LUBMON_DATA_DIR", str(tmp_path / "afile"))
+    assert main(["serve", "--workers", "2", "--port", "1"]) == 2
+    directory = tmp_path / "afile" / "prometheus-multiproc"
+    assert capsys.readouterr().err == (
+        f"lubmon: PROMETHEUS_MULTIPROC_DIR={directory} cannot be created (Not a directory: {directory})\n"
+    )
+
+
 def test_serve_refuses_the_data_directory_as_metrics_directory_and_keeps_the_database(
     data_dir: Path, free_port: int
 ) -> None:
