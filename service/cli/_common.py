@@ -60,7 +60,8 @@ def refuse_unmigrated(command: str, settings: Settings) -> int | None:
     directory and so another ``./var``, they would meet a database that does not exist (and SQLite would
     create an empty file for it) or one that was never migrated. This says so, and how to reach the
     service's database, instead of the SQL error; an unreachable server is told as :func:`cannot_use`.
-    Creates no SQLite file. None when the database is migrated.
+    A database behind this lubmon's head (an older lubmon migrated it) is refused too, naming its
+    revision and 'lubmon db upgrade'. Creates no SQLite file. None when the database is migrated.
     """
     from sqlalchemy.exc import SQLAlchemyError
 
@@ -71,6 +72,14 @@ def refuse_unmigrated(command: str, settings: Settings) -> int | None:
         status = migrate.status(settings.database_url)
     except SQLAlchemyError as exc:
         return cannot_use(command, settings.database_url, exc)
+    if status.current and not status.at_head and not status.ahead:
+        # Migrated by an older lubmon (a 'pip install' of this one, 'db upgrade' not yet run): the key
+        # table may not exist yet, and the SQL error said only "no such table: api_keys".
+        print(
+            f"lubmon {command}: {describe_url(settings.database_url)} is {status.describe()}",
+            file=sys.stderr,
+        )
+        return 1
     if status.current:
         return None
     print(

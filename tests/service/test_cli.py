@@ -290,6 +290,34 @@ def test_the_key_commands_name_a_database_that_was_never_migrated_and_create_no_
     assert main(["keys", "list"]) == 0
 
 
+def test_the_key_commands_name_a_database_behind_the_head(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A database an older lubmon migrated (here to the first revision, which has no key table): the key
+    commands say where it stands and to run 'lubmon db upgrade' (they said "cannot use ...: no such
+    table: api_keys")."""
+    first, head = migrate.revision_ids()[0], migrate.head_revisions()[0]
+    assert first != head
+    url = f"sqlite:///{tmp_path / 'data' / 'lubmon.db'}"
+    key_file = tmp_path / "key"
+    key_file.write_text("lbm_0123456789ab_" + "a" * 43 + "\n")
+    assert main(["db", "upgrade", first]) == 0
+    capsys.readouterr()
+    for command in (
+        ["keys", "list"],
+        ["keys", "create", "--name", "gateway", "--scope", "read"],
+        ["keys", "revoke", "0123456789ab"],
+        ["keyfile", "--key-file", str(key_file), "--name", "prometheus", "--scope", "metrics"],
+    ):
+        assert main(command) == 1
+        assert capsys.readouterr() == (
+            "",
+            f"lubmon {command[0]}: {url} is at {first}, head is {head}; run 'lubmon db upgrade'\n",
+        )
+    assert main(["db", "upgrade"]) == 0
+    assert main(["keys", "list"]) == 0
+
+
 def test_keys_help_says_when_a_revocation_takes_effect(capsys: pytest.CaptureFixture[str]) -> None:
     from service.settings import Settings
 
