@@ -299,6 +299,13 @@ def normalise_database_url(url: str, *, data_dir: Path) -> str:
         return parsed.set(database=str(path)).render_as_string(hide_password=False)
     if driver != "psycopg":
         raise ValueError(f"database_url: use postgresql+psycopg:// (psycopg 3), not the {driver!r} driver")
+    if parsed.host and "@" in parsed.host:
+        # A password with an unencoded '@': the URL splits at its first '@' after the password's colon,
+        # so the rest of the password became the host, and masking hid only its start. Not echoed.
+        raise ValueError(
+            "database_url: the host part holds an '@'; an '@' in the password must be URL-encoded as %40 "
+            f"(p%40ss for p@ss), or give the password in {ENV_PREFIX}DATABASE_PASSWORD"
+        )
     return parsed.render_as_string(hide_password=False)
 
 

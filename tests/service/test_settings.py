@@ -104,6 +104,29 @@ def test_bad_database_urls_are_refused(url: str, message: str) -> None:
         Settings(database_url=url)
 
 
+def test_an_unencoded_at_sign_in_a_postgresql_password_is_refused_without_echoing_it(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """The URL splits at the first '@', so the rest of the password ('ss') became the host: the command
+    failed on resolving host 'ss@db.example', and the masked URL of the messages and the start-up log
+    showed 'lubmon:***@ss@db.example', the password's tail in clear."""
+    from service.cli._common import load_settings
+
+    assert load_settings(database_url="postgresql://lubmon:p@ss@db.example:5432/lubmon") is None
+    err = capsys.readouterr().err
+    assert err == (
+        "lubmon: invalid configuration:\n  --database-url: the host part holds an '@'; an '@' in the "
+        "password must be URL-encoded as %40 (p%40ss for p@ss), or give the password in "
+        "LUBMON_DATABASE_PASSWORD\n"
+    )
+    assert "ss@" not in err
+    # an '@' in the user name alone is read right (as user@tenant), and the encoded password works
+    assert load_settings(database_url="postgresql://user@tenant@db.example/lubmon") is not None
+    settings = load_settings(database_url="postgresql://lubmon:p%40ss@db.example/lubmon")
+    assert settings is not None
+    assert make_url(settings.database_url).password == "p@ss"
+
+
 @pytest.mark.parametrize(
     ("field", "value"),
     [("port", 0), ("port", 70000), ("workers", 0), ("max_body_bytes", 10), ("body_read_timeout_s", 0)],
