@@ -54,7 +54,11 @@ def database_report(engine: Engine, heads: tuple[str, ...]) -> str:
     except Exception as exc:
         if not is_database_unavailable(exc):
             raise
-        return f"unreachable for now ({type(getattr(exc, 'orig', None) or exc).__name__}); /readyz says 503"
+        # The driver's own first line: a database that does not exist, a refused password or a host
+        # that does not resolve are fixed in the settings, where waiting would never end them.
+        cause = getattr(exc, "orig", None) or exc
+        why = next((line.strip() for line in str(cause).splitlines() if line.strip()), "")
+        return f"unreachable for now ({type(cause).__name__}{': ' + why if why else ''}); /readyz says 503"
 
 
 def prepare_database(sessions: SessionFactories) -> bool | None:

@@ -6,6 +6,7 @@ import socket
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 import sqlalchemy as sa
@@ -107,6 +108,28 @@ def test_readyz_on_a_schema_newer_than_this_lubmon(
         record.getMessage() for record in caplog.records if "started version" in record.getMessage()
     ]
     assert started.endswith(f"schema: {expected}")
+
+
+@pytest.mark.postgres
+def test_the_start_up_line_says_why_a_postgresql_database_cannot_be_used(
+    postgres_server: Any, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A database name that does not exist (a typo in LUBMON_DATABASE_URL) is fixed in the settings, not
+    by waiting: the start-up line names the server's reason. It said only "unreachable for now
+    (OperationalError)", and the reason showed first with the first request that was not /readyz."""
+    name = f"{postgres_server.prefix}never_created"
+    url = postgres_server.url_of(name)
+    app = create_app(Settings(database_url=url, data_dir=tmp_path))
+    with caplog.at_level("INFO", logger="lubmon.app"), TestClient(app) as client:
+        assert_unready(client.get("/readyz"), "database-unavailable")
+    (started,) = [
+        record.getMessage() for record in caplog.records if "started version" in record.getMessage()
+    ]
+    assert started.endswith(
+        f"schema: unreachable for now (OperationalError: connection failed: connection to server at "
+        f'"{make_url(url).host}", port {make_url(url).port or 5432} failed: FATAL:  database "{name}" '
+        "does not exist); /readyz says 503"
+    )
 
 
 def add_count_route(app: FastAPI) -> None:
