@@ -38,7 +38,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     create.set_defaults(handler=run)
     actions.add_parser("list", help="list the keys (never the secrets)").set_defaults(handler=run)
     revoke = actions.add_parser("revoke", help="revoke a key by its id")
-    revoke.add_argument("key_id", help="the id that 'list' shows (the 12 hex digits after lbm_)")
+    revoke.add_argument(
+        "key_id", help="the id that 'list' shows (the 12 hex digits after lbm_), or the whole key"
+    )
     revoke.set_defaults(handler=run)
 
 
@@ -55,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     from service.db.engine import engine_from_settings
     from service.db.session import session_factories
     from service.db.tables import NAME_MAX_LENGTH, utc_now
-    from service.security import check_scopes, generate_key
+    from service.security import check_scopes, generate_key, key_id_of
 
     if (refused := refuse_unmigrated("keys", settings)) is not None:
         return refused
@@ -89,19 +91,32 @@ def run(args: argparse.Namespace) -> int:
                 created = row.created_at.isoformat(timespec="seconds")
                 print(line.format(row.key_id, ",".join(row.scopes), created, revoked, row.name))
         else:
+            # A whole key pasted instead of its id names that id; any other text that starts like a key
+            # is never echoed (it may be most of a secret).
+            key_id = args.key_id.strip()
+            if key_id.startswith("lbm_"):
+                whole_key_id = key_id_of(key_id)
+                if whole_key_id is None:
+                    print(
+                        "lubmon keys: KEY_ID is the 12 hex digits after 'lbm_' ('lubmon keys list' shows "
+                        "them), or the whole key; this is neither",
+                        file=sys.stderr,
+                    )
+                    return 2
+                key_id = whole_key_id
             with sessions.write() as session, session.begin():
-                key = repositories.get_api_key(session, key_id=args.key_id)
+                key = repositories.get_api_key(session, key_id=key_id)
                 if key is None:
-                    print(f"lubmon keys: no key with id {args.key_id!r}", file=sys.stderr)
+                    print(f"lubmon keys: no key with id {key_id!r}", file=sys.stderr)
                     return 1
                 revoked_before = key.revoked_at
                 if revoked_before is None:
                     key.revoked_at = utc_now()
             if revoked_before is None:
-                print(f"revoked key {args.key_id}")
+                print(f"revoked key {key_id}")
             else:
                 when = revoked_before.isoformat(timespec="seconds")
-                print(f"key {args.key_id} was already revoked (at {when}); nothing changed")
+                print(f"key {key_id} was already revoked (at {when}); nothing changed")
     except SQLAlchemyError as exc:
         return cannot_use("keys", settings.database_url, exc)
     finally:

@@ -318,6 +318,31 @@ def test_the_key_commands_name_a_database_behind_the_head(
     assert main(["keys", "list"]) == 0
 
 
+def test_keys_revoke_takes_the_whole_key_and_never_prints_its_secret(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """An operator pasting the key itself (the thing they hold) got "no key with id 'lbm_<id>_<secret>'",
+    exit 1: the key stayed active and its secret was printed to the terminal."""
+    assert main(["db", "upgrade"]) == 0
+    assert main(["keys", "create", "--name", "tablet", "--scope", "read"]) == 0
+    key = capsys.readouterr().out.splitlines()[-1]
+    key_id, secret = key.split("_", 2)[1:]
+    assert main(["keys", "revoke", key]) == 0
+    out, err = capsys.readouterr()
+    assert (out, err) == (f"revoked key {key_id}\n", "")
+    assert main(["keys", "revoke", f" {key_id}\n"]) == 0  # pasted with the white space around it
+    assert capsys.readouterr().out.startswith(f"key {key_id} was already revoked (at ")
+    assert main(["keys", "revoke", key[:-1]]) == 2  # a key cut short is neither, and is not echoed
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err == (
+        "lubmon keys: KEY_ID is the 12 hex digits after 'lbm_' ('lubmon keys list' shows them), or the "
+        "whole key; this is neither\n"
+    )
+    assert main(["keys", "list"]) == 0
+    assert secret not in capsys.readouterr().out
+
+
 def test_keys_help_says_when_a_revocation_takes_effect(capsys: pytest.CaptureFixture[str]) -> None:
     from service.settings import Settings
 
