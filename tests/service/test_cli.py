@@ -131,6 +131,26 @@ def test_db_reports_an_unreachable_database(free_port: int, capsys: pytest.Captu
     assert "Connection refused" in err
 
 
+def test_db_says_when_the_sqlite_file_cannot_be_made(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A SQLite path through a regular file (or on a read-only or missing mount): 'upgrade' and
+    'downgrade', which create the database's directory and file under the migration lock, say so and
+    exit 1 like any database they cannot use (they ended in an OSError traceback)."""
+    (tmp_path / "afile").write_text("")
+    url = f"sqlite:///{tmp_path / 'afile' / 'lubmon.db'}"
+    for action in (["upgrade"], ["downgrade", "base"]):
+        assert main(["db", "--database-url", url, *action]) == 1
+        out, err = capsys.readouterr()
+        assert out == ""
+        assert err == f"lubmon db: cannot use {url}: {tmp_path / 'afile'} exists and is not a directory\n"
+    url = "sqlite:////proc/lubmon.db"  # /proc takes no new files, not even for root
+    assert main(["db", "--database-url", url, "upgrade"]) == 1
+    assert capsys.readouterr().err == (
+        f"lubmon db: cannot use {url}: cannot create /proc/lubmon.db: No such file or directory\n"
+    )
+
+
 def _commands() -> list[str]:
     from service.cli import build_parser
 
@@ -268,6 +288,59 @@ def test_the_key_commands_name_a_database_that_was_never_migrated_and_create_no_
             assert not (tmp_path / "data" / "lubmon.db").exists()
     assert main(["db", "upgrade"]) == 0
     assert main(["keys", "list"]) == 0
+
+
+def test_the_key_commands_name_a_database_behind_the_head(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A database an older lubmon migrated (here to the first revision, which has no key table): the key
+    commands say where it stands and to run 'lubmon db upgrade' (they said "cannot use ...: no such
+    table: api_keys")."""
+    first, head = migrate.revision_ids()[0], migrate.head_revisions()[0]
+    assert first != head
+    url = f"sqlite:///{tmp_path / 'data' / 'lubmon.db'}"
+    key_file = tmp_path / "key"
+    key_file.write_text("lbm_0123456789ab_" + "a" * 43 + "\n")
+    assert main(["db", "upgrade", first]) == 0
+    capsys.readouterr()
+    for command in (
+        ["keys", "list"],
+        ["keys", "create", "--name", "gateway", "--scope", "read"],
+        ["keys", "revoke", "0123456789ab"],
+        ["keyfile", "--key-file", str(key_file), "--name", "prometheus", "--scope", "metrics"],
+    ):
+        assert main(command) == 1
+        assert capsys.readouterr() == (
+            "",
+            f"lubmon {command[0]}: {url} is at {first}, head is {head}; run 'lubmon db upgrade'\n",
+        )
+    assert main(["db", "upgrade"]) == 0
+    assert main(["keys", "list"]) == 0
+
+
+def test_keys_revoke_takes_the_whole_key_and_never_prints_its_secret(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """An operator pasting the key itself (the thing they hold) got "no key with id 'lbm_<id>_<secret>'",
+    exit 1: the key stayed active and its secret was printed to the terminal."""
+    assert main(["db", "upgrade"]) == 0
+    assert main(["keys", "create", "--name", "tablet", "--scope", "read"]) == 0
+    key = capsys.readouterr().out.splitlines()[-1]
+    key_id, secret = key.split("_", 2)[1:]
+    assert main(["keys", "revoke", key]) == 0
+    out, err = capsys.readouterr()
+    assert (out, err) == (f"revoked key {key_id}\n", "")
+    assert main(["keys", "revoke", f" {key_id}\n"]) == 0  # pasted with the white space around it
+    assert capsys.readouterr().out.startswith(f"key {key_id} was already revoked (at ")
+    assert main(["keys", "revoke", key[:-1]]) == 2  # a key cut short is neither, and is not echoed
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err == (
+        "lubmon keys: KEY_ID is the 12 hex digits after 'lbm_' ('lubmon keys list' shows them), or the "
+        "whole key; this is neither\n"
+    )
+    assert main(["keys", "list"]) == 0
+    assert secret not in capsys.readouterr().out
 
 
 def test_keys_help_says_when_a_revocation_takes_effect(capsys: pytest.CaptureFixture[str]) -> None:
