@@ -80,7 +80,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument(
         "--boundary-friction", type=float, default=0.15, help="asperity friction f_b [-] (0.15)"
     )
-    parser.add_argument("--nodes", type=int, default=None, help="grid nodes (solver default if omitted)")
+    parser.add_argument(
+        "--nodes", type=int, default=None, help="grid nodes, at most 40000 (solver default if omitted)"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(handler=run)
 
@@ -101,8 +103,16 @@ def run(args: argparse.Namespace) -> int:
         pan_hamrock_films,
         solve_line_contact,
     )
+    from models.lubrication.solver import MAX_NODES
 
     try:
+        if args.nodes is not None and args.nodes > MAX_NODES:
+            # The solver takes any explicit grid (for convergence studies in code), but a grid of 10^8
+            # nodes ran for minutes with memory growing by about 7 kB per node before anyone stopped it.
+            raise ModelInputError(
+                f"--nodes {args.nodes} is more than {MAX_NODES}, the largest grid the solver chooses itself "
+                "(which resolves every contact in its range)"
+            )
         contact = LineContact(
             load_n=args.load,
             length_m=args.length,

@@ -75,6 +75,15 @@ def test_bad_input_exits_with_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert "load_n" in capsys.readouterr().err
 
 
+def test_a_grid_beyond_the_solvers_own_largest_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    """--nodes 100000000 ran past 120 s, growing by about 7 kB a node, until it was killed (found by
+    this session's operator review); now anything over MAX_NODES is bad input, refused before solving."""
+    from models.lubrication.solver import MAX_NODES
+
+    assert main(["ehl", "--speed", "2", "--nodes", str(MAX_NODES + 1), "--json"]) == 2
+    assert f"more than {MAX_NODES}" in capsys.readouterr().err
+
+
 def test_non_convergence_exits_with_1(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -102,3 +111,11 @@ def test_text_output_says_why_a_value_is_missing(capsys: pytest.CaptureFixture[s
 def test_a_negative_number_in_exponent_form_is_a_value(capsys: pytest.CaptureFixture[str]) -> None:
     result = run_json(["--speed", "2", "--slide-roll-ratio", "-2e-1"], capsys)
     assert result["slide_roll_ratio"] == -0.2
+
+
+def test_the_help_states_the_grid_limit(capsys: pytest.CaptureFixture[str]) -> None:
+    from models.lubrication.solver import MAX_NODES
+
+    with pytest.raises(SystemExit):
+        main(["ehl", "--help"])
+    assert f"at most {MAX_NODES}" in capsys.readouterr().out
