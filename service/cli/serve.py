@@ -146,6 +146,34 @@ def fit_open_files(max_connections: int) -> tuple[int, str | None]:
     )
 
 
+#: The first 16 bytes of every SQLite 3 database file (an empty file is an empty database too).
+SQLITE_HEADER = b"SQLite format 3\x00"
+
+
+def foreign_sqlite_file(path: Path | None) -> str | None:
+    """Why the SQLite database ``path`` cannot be served (a file that is not a SQLite database, or a
+    directory), or None (no such file yet, an empty one, a database, or PostgreSQL).
+
+    Such a file made the lifespan fail with two chained tracebacks ('file is not a database') and exit 1,
+    'the workers failed to start', for what is a wrong LUBMON_DATABASE_URL.
+    """
+    if path is None or not path.exists():
+        return None
+    if path.is_dir():
+        return f"the SQLite database {path} is a directory; LUBMON_DATABASE_URL must name a file"
+    try:
+        with path.open("rb") as handle:
+            head = handle.read(len(SQLITE_HEADER))
+    except OSError as exc:
+        return f"the SQLite database {path} cannot be read ({exc.strerror})"
+    if head and head != SQLITE_HEADER:
+        return (
+            f"{path} is not a SQLite database (it does not start with SQLite's header); check "
+            "LUBMON_DATABASE_URL, or give lubmon a new file and run 'lubmon db upgrade'"
+        )
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     from service.cli._common import load_settings
     from service.security import api_keys_exist
@@ -153,6 +181,10 @@ def run(args: argparse.Namespace) -> int:
 
     settings = load_settings(host=args.host, port=args.port, workers=args.workers, log_level=args.log_level)
     if settings is None:
+        return 2
+    not_sqlite = foreign_sqlite_file(settings.sqlite_path())
+    if not_sqlite is not None:
+        print(f"lubmon: {not_sqlite}", file=sys.stderr)
         return 2
     try:
         check_bind_is_safe(settings.host, api_keys_exist=lambda: api_keys_exist(settings))

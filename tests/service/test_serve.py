@@ -242,7 +242,7 @@ def test_serve_refuses_a_metrics_directory_it_cannot_create(
             monkeypatch.delenv(name)
     # 'serve' writes its settings into the environment for the workers: recorded, so the teardown
     # removes them again.
-    for field in ("HOST", "PORT", "WORKERS", "LOG_LEVEL", "DATA_DIR", "DATABASE_URL"):
+    for field in ("HOST", "PORT", "WORKERS", "LOG_LEVEL", "DATA_DIR", "DATABASE_URL", "MAX_CONNECTIONS"):
         monkeypatch.setenv(f"LUBMON_{field}", "")
         monkeypatch.delenv(f"LUBMON_{field}")
     monkeypatch.setenv("PROMETHEUS_MULTIPROC_DIR", "")
@@ -262,6 +262,34 @@ def test_serve_refuses_a_metrics_directory_it_cannot_create(
     assert capsys.readouterr().err == (
         f"lubmon: PROMETHEUS_MULTIPROC_DIR={directory} cannot be created (Not a directory: {directory})\n"
     )
+
+
+def test_serve_refuses_a_sqlite_file_that_is_not_a_database(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A LUBMON_DATABASE_URL naming a text file or a directory started uvicorn, whose lifespan failed
+    with two chained tracebacks ('file is not a database') and exit 1; it is a configuration error: exit
+    2 and one line, with the file left as it was. An empty file is an empty database and is served."""
+    from service.cli import main
+
+    for name in list(os.environ):
+        if name.startswith("LUBMON_"):
+            monkeypatch.delenv(name)
+    for field in ("HOST", "PORT", "WORKERS", "LOG_LEVEL", "DATA_DIR", "DATABASE_URL", "MAX_CONNECTIONS"):
+        monkeypatch.setenv(f"LUBMON_{field}", "")
+        monkeypatch.delenv(f"LUBMON_{field}")
+    monkeypatch.setenv("LUBMON_DATA_DIR", str(tmp_path))
+    text = tmp_path / "notes.db"
+    text.write_text("readings of 3 March\n")
+    monkeypatch.setenv("LUBMON_DATABASE_URL", f"sqlite:///{text}")
+    assert main(["serve", "--port", "1"]) == 2
+    assert capsys.readouterr().err.startswith(f"lubmon: {text} is not a SQLite database")
+    assert text.read_text() == "readings of 3 March\n"
+    folder = tmp_path / "folder.db"
+    folder.mkdir()
+    monkeypatch.setenv("LUBMON_DATABASE_URL", f"sqlite:///{folder}")
+    assert main(["serve", "--port", "1"]) == 2
+    assert "is a directory" in capsys.readouterr().err
 
 
 def test_serve_refuses_the_data_directory_as_metrics_directory_and_keeps_the_database(
