@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -67,64 +69,71 @@ class Assessment:
         }
 
 
+MaskRow = NDArray[np.bool_] | Sequence[bool]
+FloatRow = NDArray[np.float64] | Sequence[float]
+
+
 def row_flags(
     features: tuple[str, ...],
     *,
-    raw_missing: NDArray[np.bool_],
+    raw_missing: MaskRow,
     slope_unavailable: bool,
-    outside: NDArray[np.bool_],
-    far: NDArray[np.bool_],
-    usable: NDArray[np.bool_],
+    outside: MaskRow,
+    far: MaskRow,
+    usable: MaskRow,
     ok: bool,
     degenerate: bool,
-    constant: NDArray[np.bool_],
+    constant: MaskRow,
 ) -> tuple[str, ...]:
-    """Flags of one observation (see Assessment.flags)."""
+    """Flags of one observation (see Assessment.flags); the masks are arrays or sequences of bool."""
     out = [f"missing:{INDICATORS[i]}" for i in range(len(INDICATORS)) if raw_missing[i]]
     if slope_unavailable:
         out.append("oft_slope_unavailable")
     out += [f"outside_range:{features[i]}" for i in range(len(features)) if outside[i] and not far[i]]
     out += [f"far_outside_range:{features[i]}" for i in range(len(features)) if far[i]]
-    if not usable.any():
+    if not any(usable):
         out.append("no_usable_feature")
     if not ok:
         out.append("equal_weights")
     else:
-        const_use = constant & usable
+        const_use = [bool(constant[i] and usable[i]) for i in range(len(features))]
         if degenerate:
-            out.append("constant_window" if const_use[usable].all() else "critic_degenerate")
+            every = all(const_use[i] for i in range(len(features)) if usable[i])
+            out.append("constant_window" if every else "critic_degenerate")
         out += [f"constant_feature:{features[i]}" for i in range(len(features)) if const_use[i]]
     return tuple(out)
+
+
+def _floats(a: Any) -> Any:
+    """A row as Python floats (nested lists for a table): an ndarray's tolist(), a sequence as is."""
+    return a.tolist() if isinstance(a, np.ndarray) else a
 
 
 def make_assessment(
     method: str,
     status: str,
     stage: int,
-    probabilities: NDArray[np.float64],
-    weights: NDArray[np.float64],
-    memberships: NDArray[np.float64],
-    normalised: NDArray[np.float64],
+    probabilities: FloatRow,
+    weights: FloatRow,
+    memberships: NDArray[np.float64] | Sequence[Sequence[float]],
+    normalised: FloatRow,
     flags: tuple[str, ...],
 ) -> Assessment:
-    """Build an Assessment from one row of arrays (stage -1 means none)."""
+    """Build an Assessment from one row of arrays or of Python floats (stage -1 means none)."""
+    probabilities, weights = _floats(probabilities), _floats(weights)
+    memberships, normalised = _floats(memberships), _floats(normalised)
     return Assessment(
         method=method,
         status=status,
         stage=None if stage < 0 else STAGES[stage],
-        probabilities={s: float(probabilities[k]) for k, s in enumerate(STAGES)},
-        weights={name: float(weights[i]) for i, name in enumerate(INDICATORS)},
+        probabilities=dict(zip(STAGES, map(float, probabilities), strict=True)),
+        weights=dict(zip(INDICATORS, map(float, weights), strict=True)),
         memberships={
-            name: (
-                None
-                if np.isnan(memberships[i]).any()
-                else {s: float(memberships[i, k]) for k, s in enumerate(STAGES)}
-            )
-            for i, name in enumerate(INDICATORS)
+            name: None if any(math.isnan(v) for v in row) else dict(zip(STAGES, map(float, row), strict=True))
+            for name, row in zip(INDICATORS, memberships, strict=True)
         },
         indicators={
-            name: (None if np.isnan(normalised[i]) else float(normalised[i]))
-            for i, name in enumerate(INDICATORS)
+            name: None if math.isnan(v) else float(v) for name, v in zip(INDICATORS, normalised, strict=True)
         },
         flags=flags,
     )

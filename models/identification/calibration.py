@@ -26,7 +26,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -44,6 +44,9 @@ from models.identification.indicators import (
     normalise,
     stage_index,
 )
+
+if TYPE_CHECKING:
+    from models.identification.row_kernels import RowTables
 
 #: Version of the artifact layout; bump on any incompatible change.
 SCHEMA_VERSION: Final = 1
@@ -206,6 +209,13 @@ class Calibration:
         for a in out.values():
             a.setflags(write=False)
         return out
+
+    @cached_property
+    def row_tables(self) -> dict[str, RowTables]:
+        """Each method's per-observation constants as Python floats (the streaming path), built once."""
+        from models.identification.row_kernels import row_tables
+
+        return {m: row_tables(self, m) for m in METHODS}
 
     @cached_property
     def fingerprint(self) -> str:

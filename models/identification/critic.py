@@ -48,6 +48,8 @@ Xu, C., Zhang, Q., Fan, Q., Tong, Y. (2025). Lubricants 13, 383, eqs 20-23.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -164,6 +166,134 @@ def critic_window_weights(windows: ArrayLike, usable: ArrayLike | None = None) -
         conflict=conflict,
         information=information,
         constant=constant,
+        degenerate=degenerate,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class CriticRow:
+    """CRITIC weights of one window over n indicators (the fields of CriticResult for k = 1, as tuples)."""
+
+    weights: tuple[float, ...]
+    std: tuple[float, ...]
+    conflict: tuple[float, ...]
+    information: tuple[float, ...]
+    constant: tuple[bool, ...]
+    degenerate: bool
+
+
+def critic_row_weights(window: Sequence[Sequence[float]], usable: Sequence[bool]) -> CriticRow:
+    """CRITIC weights of one window, in Python floats: the streaming twin of critic_window_weights.
+
+    The same arithmetic as ``critic_window_weights(window[None], usable[None])`` operation by
+    operation, in the same order: numpy reduces over the rows one row at a time from 0.0, so for a
+    window of two or more columns the two agree to the last bit (tests/models/identification/
+    test_row_kernels.py). With a single column numpy sums 8 or more rows pairwise, and they agree to
+    rounding. What the vectorised form multiplies by a 0/1 presence mask is skipped here, which
+    changes no sum: adding a zero is exact. It avoids numpy's per-call overhead on a 4 x 4 window,
+    which dominates a one-row call (the streaming state's).
+
+    Parameters
+    ----------
+    window : sequence of m rows of n floats
+        Normalised indicators [-], m, n >= 1; NaN marks a missing value.
+    usable : sequence of n bool
+        Columns that take part (the indicators present in the observation being classified).
+
+    Returns
+    -------
+    CriticRow
+
+    References
+    ----------
+    Diakoulaki et al. (1995); Xu et al. (2025) eqs 20-23.
+    """
+    n = len(usable)
+    m = len(window)
+    if m < 1 or n < 1 or any(len(r) != n for r in window):
+        raise ModelInputError(f"window must be m >= 1 rows of {n} values, got {[len(r) for r in window]}")
+    cols = list(zip(*window, strict=True))
+    if any(math.inf in c or -math.inf in c for c in cols):
+        raise ModelInputError("window contains an infinite value")
+    use = [bool(u) for u in usable]
+
+    # Per-column population std over the rows where the column is present (eq 20). Explicit loops, not
+    # sum(): from Python 3.12 sum() of floats is compensated, which numpy's reduction is not.
+    full, dev, ssq, std, constant = [], [], [], [], []
+    for c in cols:
+        values = [v for v in c if v == v]  # not NaN
+        count = float(len(values))
+        acc = 0.0
+        for v in values:
+            acc += v
+        mu = acc / max(count, 1.0)
+        d = [v - mu for v in values]
+        acc = 0.0
+        for e in d:
+            acc += e * e
+        var = acc / max(count, 1.0)
+        full.append(len(values) == m)
+        dev.append(d)
+        ssq.append(acc)
+        std.append(math.sqrt(var))
+        constant.append(var <= CONSTANT_VARIANCE or count < 2)
+
+    # Pairwise-complete Pearson r_ik (eq 21), 0 where undefined (r is symmetric bit for bit: products
+    # commute), and R_i = sum of 1 - r_ik over the usable k != i (the diagonal's 1 - r_ii is 0). The
+    # pairs come in the order (0, 1), (0, 2), ..., (1, 2), ...: each R_i receives its terms in
+    # ascending k, the order of the vectorised sum.
+    conflict = [0.0] * n
+    for i in range(n):
+        for k in range(i + 1, n):
+            if full[i] and full[k]:
+                # Both columns complete: the pair's means and deviations are the columns' own.
+                n_pair = float(m)
+                sxy = 0.0
+                for a, b in zip(dev[i], dev[k], strict=True):
+                    sxy += a * b
+                sxx, syy = ssq[i], ssq[k]
+            else:
+                pairs = [(a, b) for a, b in zip(cols[i], cols[k], strict=True) if a == a and b == b]
+                n_pair = float(len(pairs))
+                safe = max(n_pair, 1.0)
+                acc_i = acc_k = 0.0
+                for a, b in pairs:
+                    acc_i += a
+                    acc_k += b
+                mean_i, mean_k = acc_i / safe, acc_k / safe
+                sxy = sxx = syy = 0.0
+                for a, b in pairs:
+                    dx = a - mean_i
+                    dy = b - mean_k
+                    sxy += dx * dy
+                    sxx += dx * dx
+                    syy += dy * dy
+            limit = CONSTANT_VARIANCE * max(n_pair, 1.0)
+            if n_pair >= 2 and sxx > limit and syy > limit:
+                r = min(max(sxy / math.sqrt(sxx * syy), -1.0), 1.0)
+            else:
+                r = 0.0
+            if use[k]:
+                conflict[i] += 1.0 - r
+            if use[i]:
+                conflict[k] += 1.0 - r
+
+    information = [s * c if u else 0.0 for s, c, u in zip(std, conflict, use, strict=True)]
+    total = 0.0
+    for info in information:
+        total += info
+    degenerate = not total > 0.0
+    if degenerate:
+        n_use = max(float(use.count(True)), 1.0)
+        weights = tuple((1.0 if u else 0.0) / n_use for u in use)
+    else:
+        weights = tuple(c / total for c in information)
+    return CriticRow(
+        weights=weights,
+        std=tuple(std),
+        conflict=tuple(conflict),
+        information=tuple(information),
+        constant=tuple(constant),
         degenerate=degenerate,
     )
 

@@ -3,7 +3,10 @@
 Every function here is pure and vectorised over rows (observations). The two consumers differ in how
 they *sequence* observations (a stateful one-at-a-time update versus whole-array computations with
 cumulative sums, sliding windows and an associative scan); they share only this arithmetic, so that a
-difference between them can only come from sequencing, which is what the equality test checks.
+difference between them can only come from sequencing, which is what the equality test checks. The
+streaming state calls it through its one-row twins (:mod:`models.identification.row_kernels`), the
+same operations in Python floats without numpy's per-call overhead, which agree with these functions
+to the last bit (tests/models/identification/test_row_kernels.py).
 """
 
 from __future__ import annotations

@@ -10,12 +10,15 @@ maintenance event happens. The state holds only what the next answer needs:
 * the time of the last observation and the log of the filtered stage probabilities (default method).
 
 The same sequence through :func:`models.identification.batch.assess_sequence` gives the same answers
-to 1e-12 (tests/models/identification/test_streaming_batch.py).
+to 1e-12 (tests/models/identification/test_streaming_batch.py). An update computes one observation
+with the one-row twins of the batch's kernels (:mod:`models.identification.row_kernels`,
+:func:`models.identification.critic.critic_row_weights`), equal to them to the last bit.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, Final
 
 import numpy as np
@@ -23,25 +26,28 @@ import numpy as np
 from models.exceptions import ModelInputError
 from models.identification.assessment import Assessment, make_assessment, row_flags
 from models.identification.calibration import Calibration
-from models.identification.critic import critic_window_weights
+from models.identification.critic import critic_row_weights
 from models.identification.indicators import INDICATORS, STAGES
 from models.identification.kernels import (
     STATUS_OK,
     STATUS_OUT_OF_CALIBRATION,
     STATUS_WARMING_UP,
-    default_fused,
-    default_log_likelihoods,
-    equal_weights,
-    features,
-    filter_update,
-    log_transition,
     method_features,
     method_window,
-    paper_membership_table,
-    paper_probabilities,
-    per_feature_evidence,
 )
-from models.identification.transitions import transition_matrices
+from models.identification.row_kernels import (
+    argmax_row,
+    default_fused_row,
+    default_log_likelihoods_row,
+    equal_weights_row,
+    filter_update_row,
+    log_transition_row,
+    normalised_exp,
+    paper_memberships_row,
+    paper_probabilities_row,
+    per_feature_evidence_row,
+    row_features,
+)
 
 STATE_SCHEMA_VERSION: Final = 1
 
@@ -77,7 +83,7 @@ class ClassifierState:
         self.method = method
         self._window_len = method_window(calibration, method)
         self._calibration_id = calibration.fingerprint
-        self._log_p_cache: tuple[float, np.ndarray] | None = None
+        self._tables = calibration.row_tables[method]
         self.reset()
 
     def reset(self) -> None:
@@ -126,89 +132,79 @@ class ClassifierState:
         t = _finite_or_none("timestamp_s", timestamp_s)
         if math.isnan(t):
             raise ModelInputError("timestamp_s is required")
-        raw = np.array(
-            [
-                _finite_or_none(n, v)
-                for n, v in zip(
-                    ("oft_m", "wsr_m", "crf_hz", "crfa"), (oft_m, wsr_m, crf_hz, crfa), strict=True
-                )
-            ]
-        )
-        missing = np.isnan(raw)
-        if missing.all():
+        raw = [
+            _finite_or_none(n, v)
+            for n, v in zip(("oft_m", "wsr_m", "crf_hz", "crfa"), (oft_m, wsr_m, crf_hz, crfa), strict=True)
+        ]
+        missing = [math.isnan(v) for v in raw]
+        if all(missing):
             raise ModelInputError("an observation needs at least one of oft_m, wsr_m, crf_hz, crfa")
         if self.last_time_s is not None and t < self.last_time_s:
             raise ModelInputError(
                 f"timestamp_s {t!r} is earlier than the previous observation's {self.last_time_s!r}"
             )
 
-        row = raw.copy()
         slope_unavailable = False
+        row = raw
         if self.method == "paper":
             slope = math.nan
             if not missing[0] and self.last_oft is not None and t > self.last_oft[0]:
                 # Python floats overflow to inf quietly, like the batch's errstate; then clipped
-                slope = (float(raw[0]) - self.last_oft[1]) / (t - self.last_oft[0])
+                slope = (raw[0] - self.last_oft[1]) / (t - self.last_oft[0])
                 slope = min(max(slope, -1e300), 1e300)
             slope_unavailable = not missing[0] and math.isnan(slope)
-            row[0] = slope
-        f = features(self.calibration, self.method, row[None, :])
-        usable, far = f.usable[0], f.far[0]
+            row = [slope, *raw[1:]]
+        tab = self._tables
+        f = row_features(tab, row)
+        usable, far = f.usable, f.far
 
-        accepted = bool(usable.any()) and not bool(far.any())
+        accepted = any(usable) and not any(far)
         if accepted:
             self.n_accepted += 1
-            self.window.append([float(v) for v in f.zc[0]])
+            self.window.append(list(f.zc))
             del self.window[: -self._window_len]
         ok = accepted and self.n_accepted >= self._window_len
-        status = STATUS_OK if ok else (STATUS_OUT_OF_CALIBRATION if far.any() else STATUS_WARMING_UP)
+        status = STATUS_OK if ok else (STATUS_OUT_OF_CALIBRATION if any(far) else STATUS_WARMING_UP)
 
-        n_f = len(self._features)
-        constant = np.zeros(n_f, dtype=bool)
+        constant: tuple[bool, ...] = (False,) * len(self._features)
         degenerate = False
+        weights: Sequence[float]
         if ok:
-            cr = critic_window_weights(np.asarray(self.window)[None, :, :], usable[None, :])
-            weights = cr.weights[0]
-            constant, degenerate = cr.constant[0], bool(cr.degenerate[0])
+            cr = critic_row_weights(self.window, usable)
+            weights, constant, degenerate = cr.weights, cr.constant, cr.degenerate
         else:
-            weights = equal_weights(usable[None, :])[0]
+            weights = equal_weights_row(usable)
 
+        memberships: Sequence[Sequence[float]]
+        probs: Sequence[float]
         if self.method == "paper":
-            memberships = paper_membership_table(self.calibration, f.zc)[0]
-            probs = paper_probabilities(memberships, weights) if ok else np.full(3, 1.0 / 3.0)
+            memberships = paper_memberships_row(tab, f.zc)
+            probs = paper_probabilities_row(memberships, weights) if ok else [1.0 / 3.0] * 3
         else:
-            log_lik = default_log_likelihoods(self.calibration, f.zc)
-            memberships = per_feature_evidence(log_lik)[0]
-            evidence = (
-                default_fused(self.calibration, log_lik, weights[None, :], usable[None, :])[0]
-                if accepted
-                else np.zeros(3)
-            )
-            dt = 0.0 if self.last_time_s is None else t - self.last_time_s
-            if self._log_p_cache is None or self._log_p_cache[0] != dt:  # regular sampling repeats dt
-                rates = self.calibration.default.transition_rates_per_s
-                self._log_p_cache = (dt, log_transition(transition_matrices(rates, [dt]))[0])
-            log_p = self._log_p_cache[1]
-            self.log_alpha = filter_update(self.log_alpha, log_p, evidence)
-            probs = np.exp(self.log_alpha)
-            probs = probs / probs.sum()
+            log_lik = default_log_likelihoods_row(tab, f.zc)
+            memberships = per_feature_evidence_row(log_lik)
+            evidence = default_fused_row(tab, log_lik, weights, usable) if accepted else [0.0] * 3
+            log_p = log_transition_row(tab, 0.0 if self.last_time_s is None else t - self.last_time_s)
+            log_alpha = filter_update_row(self.log_alpha.tolist(), log_p, evidence)
+            self.log_alpha = np.array(log_alpha)
+            probs = normalised_exp(log_alpha)
 
         self.last_time_s = t
         if not missing[0]:
-            self.last_oft = (t, float(raw[0]))
-        stage = int(np.argmax(probs)) if ok else -1
+            self.last_oft = (t, raw[0])
+        stage = argmax_row(probs) if ok else -1
         flags = row_flags(
             self._features,
             raw_missing=missing,
             slope_unavailable=slope_unavailable,
-            outside=f.outside[0],
+            outside=f.outside,
             far=far,
             usable=usable,
             ok=ok,
             degenerate=degenerate,
             constant=constant,
         )
-        return make_assessment(self.method, status, stage, probs, weights, memberships, f.z[0], flags)
+        return make_assessment(self.method, status, stage, probs, weights, memberships, f.z, flags)
 
     # -- persistence ----------------------------------------------------------------------------
 
