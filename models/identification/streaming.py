@@ -144,6 +144,17 @@ class ClassifierState:
                 f"timestamp_s {t!r} is earlier than the previous observation's {self.last_time_s!r}"
             )
 
+        tab = self._tables
+        if self.method != "paper":
+            # Before anything changes: an elapsed time that overflows (1e308 after -1e308) is refused
+            # here, with the state as it was (it was refused after the window had taken the row).
+            dt = 0.0 if self.last_time_s is None else t - self.last_time_s
+            if not math.isfinite(dt):
+                raise ModelInputError(
+                    f"timestamp_s {t!r} is not a finite number of seconds after the previous "
+                    f"observation's {self.last_time_s!r}"
+                )
+            log_p = log_transition_row(tab, dt)
         slope_unavailable = False
         row = raw
         if self.method == "paper":
@@ -154,7 +165,6 @@ class ClassifierState:
                 slope = min(max(slope, -1e300), 1e300)
             slope_unavailable = not missing[0] and math.isnan(slope)
             row = [slope, *raw[1:]]
-        tab = self._tables
         f = row_features(tab, row)
         usable, far = f.usable, f.far
 
@@ -184,7 +194,6 @@ class ClassifierState:
             log_lik = default_log_likelihoods_row(tab, f.zc)
             memberships = per_feature_evidence_row(log_lik)
             evidence = default_fused_row(tab, log_lik, weights, usable) if accepted else [0.0] * 3
-            log_p = log_transition_row(tab, 0.0 if self.last_time_s is None else t - self.last_time_s)
             log_alpha = filter_update_row(self.log_alpha.tolist(), log_p, evidence)
             self.log_alpha = np.array(log_alpha)
             probs = normalised_exp(log_alpha)

@@ -134,6 +134,17 @@ def test_state_errors_leave_the_state_unchanged(calibration: Calibration) -> Non
     assert state.to_dict() == before
 
 
+def test_an_elapsed_time_that_overflows_is_refused_before_the_state_changes(calibration: Calibration) -> None:
+    """1e308 s after -1e308 s is no finite time step: refused, as before, but it used to be refused after
+    the warm-up count and the CRITIC window had taken the row, which the docstring says never happens."""
+    state = ClassifierState(calibration)
+    state.update(-1e308, oft_m=6e-7, wsr_m=5e-7, crf_hz=3300.0, crfa=0.01)
+    before = state.to_dict()
+    with pytest.raises(ModelInputError, match="not a finite number of seconds"):
+        state.update(1e308, oft_m=6e-7, wsr_m=5e-7, crf_hz=3300.0, crfa=0.01)
+    assert state.to_dict() == before
+
+
 def test_state_refuses_another_calibration_or_garbage(calibration: Calibration, syn: Any) -> None:
     from models.identification import build_calibration
     from models.identification.tables import labelled_samples_from_columns
