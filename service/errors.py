@@ -393,6 +393,8 @@ def _slash_redirect(request: Request) -> Response | None:
     ``root_path``, which uvicorn puts in front of it) and the query, which the client resolves against
     the URL it used.
     """
+    from urllib.parse import unquote
+
     from starlette.routing import Match
 
     scope = request.scope
@@ -411,6 +413,10 @@ def _slash_redirect(request: Request) -> Response | None:
         toggled["path"] = scope["path"] + "/"
         raw = raw + b"/"
     if not any(route.matches(toggled)[0] is not Match.NONE for route in request.app.router.routes):
+        return None
+    if unquote(raw.decode("latin-1")) != toggled["path"]:
+        # The slash was an escaped one (/v1/assets%2F decodes to /v1/assets/): stripping the raw path's
+        # slashes left it, and the redirect would name the same URL again, a loop. A 404 instead.
         return None
     query = scope.get("query_string") or b""
     location = (raw + (b"?" + query if query else b"")).decode("latin-1")

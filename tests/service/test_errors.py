@@ -138,6 +138,15 @@ def test_a_path_with_a_stray_slash_is_redirected_by_path_not_by_the_host_header(
     assert_problem(api.get("/v1/nothing/", headers={"host": "evil.example"}), 404, "not-found")
 
 
+@pytest.mark.parametrize("path", ["/v1/assets%2F", "/v1/assets/%2F", "/docs%2F", "/v1/assets/abc%2F"])
+def test_an_escaped_trailing_slash_is_a_404_not_a_redirect_to_itself(api: TestClient, path: str) -> None:
+    """/v1/assets%2F decodes to /v1/assets/, whose toggled path has a route; the redirect stripped '/'
+    from the raw path, which ends in '%2F', and named the same URL again: 307 Location /v1/assets%2F
+    for ever (a client following it loops)."""
+    response = api.get(path, follow_redirects=False)
+    assert_problem(response, 404, "not-found")
+
+
 def test_a_stray_slash_redirect_keeps_the_proxy_prefix(app_settings: Settings) -> None:
     """Behind a proxy that serves lubmon under /lubmon (LUBMON_ROOT_PATH), the path keeps the prefix."""
     with TestClient(create_app(app_settings), root_path="/lubmon") as client:
