@@ -116,6 +116,10 @@ def one_math_thread() -> None:
 #: File descriptors a worker needs besides its connections: database connections, the feature
 #: processes' pipes, logs, the metrics files, the event loop's own (a quarter of a smaller limit).
 RESERVED_FILES = 256
+#: The fewest files kept for a worker itself under a smaller limit: the refused connections lingering
+#: before their close (service.protocol.MAX_LINGERING, 16) are open files too, and the worker's own are
+#: about 20 when idle on SQLite (a quarter of a 128-file limit, 32, left it none to spare).
+MIN_RESERVED_FILES = 64
 
 
 def fit_open_files(max_connections: int) -> tuple[int, str | None]:
@@ -139,7 +143,7 @@ def fit_open_files(max_connections: int) -> tuple[int, str | None]:
             pass
     if soft == resource.RLIM_INFINITY or soft >= needed:
         return max_connections, None
-    fitted = max(1, soft - min(RESERVED_FILES, soft // 4))
+    fitted = max(1, soft - max(min(RESERVED_FILES, soft // 4), MIN_RESERVED_FILES))
     return fitted, (
         f"LUBMON_MAX_CONNECTIONS={max_connections} needs {needed} open files, and the limit is {soft} "
         f"(hard {hard}); each worker holds at most {fitted} connections (raise the limit, 'ulimit -n')"

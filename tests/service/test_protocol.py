@@ -16,6 +16,7 @@ import uvicorn
 
 from service.protocol import (
     MAX_HEAD_BYTES,
+    MAX_LINGERING,
     HeadLimitedHttpToolsProtocol,
     head_timeout_s,
     max_connections,
@@ -294,3 +295,15 @@ def test_serve_raises_the_open_file_limit_to_fit_the_connections() -> None:
     assert warning is not None
     assert "LUBMON_MAX_CONNECTIONS=1000 needs 1256" in warning
     assert _fit_in_a_child(4000, 4000, 1000) == (1000, None, 4000)  # never lowered
+
+
+def test_a_small_open_file_limit_keeps_room_for_the_lingering_refusals() -> None:
+    """Under a limit of 128 files the cap was 96 (a quarter kept), but the 16 refused connections that
+    linger are open files too, and an idle worker holds about 20 of its own: a flood of connections took
+    the worker to 128 open files, where it could not accept (hundreds of connections were closed
+    without an answer) nor open its database. At least 48 files now stay free besides the lingering
+    ones."""
+    fitted, warning, after = _fit_in_a_child(128, 128, 1000)
+    assert after == 128
+    assert warning is not None
+    assert after - fitted - MAX_LINGERING >= 48, fitted
