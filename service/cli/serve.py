@@ -165,6 +165,9 @@ def foreign_sqlite_file(path: Path | None) -> str | None:
         return None
     if path.is_dir():
         return f"the SQLite database {path} is a directory; LUBMON_DATABASE_URL must name a file"
+    if not path.is_file():
+        # A FIFO: opening it to read the header waited for a writer, so serve hung without a word.
+        return f"the SQLite database {path} is not a regular file; LUBMON_DATABASE_URL must name a file"
     try:
         with path.open("rb") as handle:
             head = handle.read(len(SQLITE_HEADER))

@@ -292,6 +292,27 @@ def test_serve_refuses_a_sqlite_file_that_is_not_a_database(
     assert "is a directory" in capsys.readouterr().err
 
 
+@pytest.mark.timeout(30)
+def test_serve_refuses_a_sqlite_path_that_is_a_fifo_without_waiting_on_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The header check opened a named pipe to read it, which waits for a writer: lubmon serve hung for
+    ever without a line. It is refused like a directory."""
+    from service.cli import main
+
+    for name in list(os.environ):
+        if name.startswith("LUBMON_"):
+            monkeypatch.delenv(name)
+    monkeypatch.setenv("LUBMON_DATA_DIR", str(tmp_path))
+    fifo = tmp_path / "pipe.db"
+    os.mkfifo(fifo)
+    monkeypatch.setenv("LUBMON_DATABASE_URL", f"sqlite:///{fifo}")
+    assert main(["serve", "--port", "1"]) == 2
+    assert capsys.readouterr().err == (
+        f"lubmon: the SQLite database {fifo} is not a regular file; LUBMON_DATABASE_URL must name a file\n"
+    )
+
+
 def test_serve_refuses_the_data_directory_as_metrics_directory_and_keeps_the_database(
     data_dir: Path, free_port: int
 ) -> None:
