@@ -229,22 +229,30 @@ def test_a_metrics_directory_that_holds_other_files_is_refused_and_left_alone(
     assert sorted(p.name for p in metrics.iterdir()) == before  # nothing deleted
 
 
+@pytest.fixture
+def serve_in_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No LUBMON_ settings from the environment, for ``main(["serve", ...])`` called in this process;
+    and since 'serve' writes its settings into the environment for the workers, those it writes are
+    recorded, so the teardown removes them again."""
+    for name in list(os.environ):
+        if name.startswith("LUBMON_"):
+            monkeypatch.delenv(name)
+    for field in ("HOST", "PORT", "WORKERS", "LOG_LEVEL", "DATA_DIR", "DATABASE_URL", "MAX_CONNECTIONS"):
+        monkeypatch.setenv(f"LUBMON_{field}", "")
+        monkeypatch.delenv(f"LUBMON_{field}")
+
+
 @pytest.mark.timeout(30)  # had the refusal failed, uvicorn would start serving and block here
 def test_serve_refuses_a_metrics_directory_it_cannot_create(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    serve_in_process: None,
 ) -> None:
     """With several workers, a PROMETHEUS_MULTIPROC_DIR (or a data directory for its default) that
     cannot be made is a configuration error, exit 2 with one line; it was an OSError traceback, exit 1."""
     from service.cli import main
 
-    for name in list(os.environ):
-        if name.startswith("LUBMON_"):
-            monkeypatch.delenv(name)
-    # 'serve' writes its settings into the environment for the workers: recorded, so the teardown
-    # removes them again.
-    for field in ("HOST", "PORT", "WORKERS", "LOG_LEVEL", "DATA_DIR", "DATABASE_URL", "MAX_CONNECTIONS"):
-        monkeypatch.setenv(f"LUBMON_{field}", "")
-        monkeypatch.delenv(f"LUBMON_{field}")
     monkeypatch.setenv("PROMETHEUS_MULTIPROC_DIR", "")
     (tmp_path / "afile").write_text("")
     cases = {
@@ -265,19 +273,16 @@ def test_serve_refuses_a_metrics_directory_it_cannot_create(
 
 
 def test_serve_refuses_a_sqlite_file_that_is_not_a_database(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    serve_in_process: None,
 ) -> None:
     """A LUBMON_DATABASE_URL naming a text file or a directory started uvicorn, whose lifespan failed
     with two chained tracebacks ('file is not a database') and exit 1; it is a configuration error: exit
-    2 and one line, with the file left as it was. An empty file is an empty database and is served."""
+    2 and one line, with the file left as it was."""
     from service.cli import main
 
-    for name in list(os.environ):
-        if name.startswith("LUBMON_"):
-            monkeypatch.delenv(name)
-    for field in ("HOST", "PORT", "WORKERS", "LOG_LEVEL", "DATA_DIR", "DATABASE_URL", "MAX_CONNECTIONS"):
-        monkeypatch.setenv(f"LUBMON_{field}", "")
-        monkeypatch.delenv(f"LUBMON_{field}")
     monkeypatch.setenv("LUBMON_DATA_DIR", str(tmp_path))
     text = tmp_path / "notes.db"
     text.write_text("readings of 3 March\n")
@@ -294,15 +299,15 @@ def test_serve_refuses_a_sqlite_file_that_is_not_a_database(
 
 @pytest.mark.timeout(30)
 def test_serve_refuses_a_sqlite_path_that_is_a_fifo_without_waiting_on_it(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    serve_in_process: None,
 ) -> None:
     """The header check opened a named pipe to read it, which waits for a writer: lubmon serve hung for
     ever without a line. It is refused like a directory."""
     from service.cli import main
 
-    for name in list(os.environ):
-        if name.startswith("LUBMON_"):
-            monkeypatch.delenv(name)
     monkeypatch.setenv("LUBMON_DATA_DIR", str(tmp_path))
     fifo = tmp_path / "pipe.db"
     os.mkfifo(fifo)
